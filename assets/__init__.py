@@ -1,0 +1,1 @@
+"""MJCF models shipped with khr3hv (data only; see mjcf/*/README.md)."""

@@ -1,0 +1,398 @@
+// khr3hv.flexiforce: a FlexiForce piezoresistive transducer as a MuJoCo
+// sensor plugin (see docs/sensor.md for the model, keys and outputs).
+//
+//   m_s dv/dt = -b_s v - k_s z - k_n z^3 + f_press                     (1)
+//   sigma = (96/5) (H W Y / L^4) (z^2 - L z)                           (2)
+//   R = R0 (1 + pi sigma),  V_sensor = I R                             (3)
+//
+// f_press follows the rule of MuJoCo's touch sensor. The state (z, v) lives in
+// plugin_state and is advanced in `advance` by an exponential integrator that
+// is exact for the linearised system with the force held over the step, with
+// adaptive sub-steps that bound the cubic term's linearisation remainder.
+
+#include <errno.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mujoco.h>
+
+#define NOUT 7  // f_press, z, sigma, R, V_sensor, V_out, saturated
+
+enum { CIRCUIT_DIVIDER = 0, CIRCUIT_INVERTING = 1 };
+
+typedef struct {
+  double ms, bs, ks, kn, young, length, width, height, pi, r0, rmin, current;
+  int circuit;
+  double supply, rm, vt, rf;
+} Params;
+
+// key, default, lower bound, lower bound inclusive, circuit (-1: any)
+typedef struct {
+  const char* key;
+  double def;
+  double lo;
+  int lo_inclusive;
+  int circuit;
+  size_t offset;
+} KeySpec;
+
+#define P(field) offsetof(Params, field)
+static const KeySpec kKeys[] = {
+    {"ms", 2.0e-5, 0, 0, -1, P(ms)},
+    {"bs", 20.0, 0, 1, -1, P(bs)},
+    {"ks", 1.0e7, 0, 0, -1, P(ks)},
+    {"kn", 5.0e17, 0, 1, -1, P(kn)},
+    {"young", 4.0e9, 0, 0, -1, P(young)},
+    {"length", 9.53e-3, 0, 0, -1, P(length)},
+    {"width", 14.0e-3, 0, 0, -1, P(width)},
+    {"height", 0.203e-3, 0, 0, -1, P(height)},
+    {"pi", 1.6e-6, 0, 1, -1, P(pi)},
+    {"r0", 1.0e6, 0, 0, -1, P(r0)},
+    {"rmin", 1.0e3, 0, 0, -1, P(rmin)},
+    {"current", 1.0e-6, 0, 0, -1, P(current)},
+    {"supply", 5.0, 0, 0, CIRCUIT_DIVIDER, P(supply)},
+    {"rm", 1.0e5, 0, 0, CIRCUIT_DIVIDER, P(rm)},
+    {"vt", 0.5, 0, 0, CIRCUIT_INVERTING, P(vt)},
+    {"rf", 1.0e4, 0, 0, CIRCUIT_INVERTING, P(rf)},
+};
+#undef P
+#define NKEY ((int)(sizeof(kKeys) / sizeof(kKeys[0])))
+
+// the attribute list registered with MuJoCo: the numeric keys and `circuit`
+static const char* kAttributes[NKEY + 1];
+
+static const char* kCircuitNames[] = {"divider", "inverting"};
+
+typedef struct {
+  Params p;
+  int sensor_id;
+  int attrlen;
+  char* attr;  // the config bytes p was parsed from
+} Instance;
+
+static const char* config_value(const mjModel* m, int instance,
+                                const char* key) {
+  const char* s = mj_getPluginConfig(m, instance, key);
+  return (s && s[0]) ? s : NULL;
+}
+
+// parse and check an instance's config; on failure write a message to err
+static int parse_params(const mjModel* m, int instance, Params* p, char* err,
+                        int errsz) {
+  const char* circuit = config_value(m, instance, "circuit");
+  p->circuit = CIRCUIT_DIVIDER;
+  if (circuit) {
+    if (!strcmp(circuit, "divider")) {
+      p->circuit = CIRCUIT_DIVIDER;
+    } else if (!strcmp(circuit, "inverting")) {
+      p->circuit = CIRCUIT_INVERTING;
+    } else {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key 'circuit' is '%s'; allowed values: "
+               "'divider', 'inverting'",
+               circuit);
+      return -1;
+    }
+  }
+  for (int i = 0; i < NKEY; i++) {
+    const KeySpec* k = kKeys + i;
+    double* dst = (double*)((char*)p + k->offset);
+    const char* s = config_value(m, instance, k->key);
+    *dst = k->def;
+    if (!s) {
+      continue;
+    }
+    if (k->circuit >= 0 && k->circuit != p->circuit) {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key '%s' belongs to circuit '%s', but "
+               "circuit is '%s'",
+               k->key, kCircuitNames[k->circuit], kCircuitNames[p->circuit]);
+      return -1;
+    }
+    char* end = NULL;
+    errno = 0;
+    double x = strtod(s, &end);
+    while (end && (*end == ' ' || *end == '\t')) end++;
+    const char* range = k->lo_inclusive ? "[0, inf)" : "(0, inf)";
+    if (end == s || (end && *end) || errno == ERANGE) {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key '%s' is '%s', not a number; allowed "
+               "range %s",
+               k->key, s, range);
+      return -1;
+    }
+    if (!isfinite(x) || (k->lo_inclusive ? x < k->lo : x <= k->lo)) {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key '%s' = %g is out of range; allowed "
+               "range %s",
+               k->key, x, range);
+      return -1;
+    }
+    *dst = x;
+  }
+  if (p->rmin >= p->r0) {
+    snprintf(err, errsz,
+             "khr3hv.flexiforce: key 'rmin' = %g must be below 'r0' = %g; "
+             "allowed range (0, r0)",
+             p->rmin, p->r0);
+    return -1;
+  }
+  return 0;
+}
+
+static int find_sensor(const mjModel* m, int instance) {
+  for (int i = 0; i < m->nsensor; i++) {
+    if (m->sensor_type[i] == mjSENS_PLUGIN && m->sensor_plugin[i] == instance) {
+      return i;
+    }
+  }
+  return -1;
+}
+
+// check config and attachment; mju_error names the problem
+static void check_instance(const mjModel* m, int instance) {
+  char err[512];
+  Params p;
+  if (parse_params(m, instance, &p, err, sizeof(err))) {
+    mju_error("%s", err);
+  }
+}
+
+static void config_bytes(const mjModel* m, int instance, const char** start,
+                         int* len) {
+  int adr = m->plugin_attradr[instance];
+  int next = (instance + 1 < m->nplugin) ? m->plugin_attradr[instance + 1]
+                                         : m->npluginattr;
+  *start = m->plugin_attr + adr;
+  *len = next - adr;
+}
+
+// the parameters of this model's instance, reparsed when its config changed
+// (per-simulation models in a batch share one mjData per thread)
+static const Params* get_params(const mjModel* m, mjData* d, int instance) {
+  Instance* inst = (Instance*)d->plugin_data[instance];
+  const char* start;
+  int len;
+  config_bytes(m, instance, &start, &len);
+  if (len != inst->attrlen || memcmp(start, inst->attr, len)) {
+    char err[512];
+    if (parse_params(m, instance, &inst->p, err, sizeof(err))) {
+      mju_error("%s", err);
+    }
+    char* copy = (char*)realloc(inst->attr, len > 0 ? len : 1);
+    if (!copy) {
+      mju_error("khr3hv.flexiforce: out of memory");
+    }
+    memcpy(copy, start, len);
+    inst->attr = copy;
+    inst->attrlen = len;
+    inst->sensor_id = find_sensor(m, instance);
+  }
+  return &inst->p;
+}
+
+// sum of normal contact forces in the site's zone (MuJoCo's touch rule)
+static mjtNum press_force(const mjModel* m, const mjData* d, int sensor_id) {
+  int site = m->sensor_objid[sensor_id];
+  int body = m->site_bodyid[site];
+  mjtNum total = 0;
+  for (int j = 0; j < d->ncon; j++) {
+    const mjContact* con = d->contact + j;
+    int b0 = con->geom[0] >= 0 ? m->geom_bodyid[con->geom[0]] : -1;
+    int b1 = con->geom[1] >= 0 ? m->geom_bodyid[con->geom[1]] : -1;
+    if (con->efc_address < 0 || (body != b0 && body != b1)) {
+      continue;
+    }
+    mjtNum f[6], ray[3];
+    mj_contactForce(m, d, j, f);
+    if (f[0] <= 0) {
+      continue;
+    }
+    mju_scl3(ray, con->frame, f[0]);
+    mju_normalize3(ray);
+    if (body == b1) {
+      mju_scl3(ray, ray, -1);
+    }
+    if (mju_rayGeom(d->site_xpos + 3 * site, d->site_xmat + 9 * site,
+                    m->site_size + 3 * site, con->pos, ray, m->site_type[site],
+                    NULL) >= 0) {
+      total += f[0];
+    }
+  }
+  return total;
+}
+
+// one step of length h with force F held, exact for the system linearised at
+// (z, v); returns the new state
+static void linear_step(const Params* p, double F, double h, double z,
+                        double v, double* z1, double* v1) {
+  double keff = p->ks + 3 * p->kn * z * z;
+  double a = keff / p->ms;  // > 0 since ks > 0
+  double half = 0.5 * p->bs / p->ms;
+  double zeq = z + (F - p->ks * z - p->kn * z * z * z) / keff;
+  double e0 = z - zeq;
+  double disc = half * half - a;
+  double P, Q;  // P = e^{-half h} C, Q = e^{-half h} S
+  if (fabs(disc) * h * h < 1e-8) {
+    double eh = exp(-half * h);
+    P = eh * (1 + 0.5 * disc * h * h);
+    Q = eh * h * (1 + disc * h * h / 6);
+  } else if (disc < 0) {
+    double w = sqrt(-disc);
+    double eh = exp(-half * h);
+    P = eh * cos(w * h);
+    Q = eh * sin(w * h) / w;
+  } else {
+    double q = sqrt(disc);
+    double slow = exp(-a / (q + half) * h);  // e^{(q - half) h}, no cancellation
+    double fast = exp(-(q + half) * h);
+    P = 0.5 * (slow + fast);
+    Q = 0.5 * (slow - fast) / q;
+  }
+  *z1 = zeq + (P + Q * half) * e0 + Q * v;
+  *v1 = -Q * a * e0 + (P - Q * half) * v;
+}
+
+// advance (z, v) over H seconds with the force F held
+static void integrate(const Params* p, double F, double H, double* z,
+                      double* v) {
+  const double rtol = 1e-9, atol = 1e-15;  // on z [m]
+  const double hmin = H / 65536;
+  double t = 0, h = H;
+  while (H - t > 1e-12 * H) {
+    if (h > H - t) {
+      h = H - t;
+    }
+    double z1, v1;
+    linear_step(p, F, h, *z, *v, &z1, &v1);
+    double dz = z1 - *z;
+    double rem = p->kn * fabs(3 * (*z) * dz * dz + dz * dz * dz);
+    double err = rem / (p->ks + 3 * p->kn * z1 * z1);
+    if (err > rtol * fabs(z1) + atol && h > hmin) {
+      h *= 0.5;
+      continue;
+    }
+    *z = z1;
+    *v = v1;
+    t += h;
+    h *= 2;
+  }
+}
+
+static void outputs(const Params* p, double F, double z, mjtNum* out) {
+  double L = p->length;
+  double sigma = 19.2 * p->height * p->width * p->young / (L * L * L * L) *
+                 (z * z - L * z);
+  double R = p->r0 * (1 + p->pi * sigma);
+  int saturated = R < p->rmin;
+  if (saturated) {
+    R = p->rmin;
+  }
+  double vout = p->circuit == CIRCUIT_DIVIDER ? p->supply * p->rm / (p->rm + R)
+                                              : p->vt * p->rf / R;
+  out[0] = F;
+  out[1] = z;
+  out[2] = sigma;
+  out[3] = R;
+  out[4] = p->current * R;
+  out[5] = vout;
+  out[6] = saturated;
+}
+
+static int ff_nstate(const mjModel* m, int instance) {
+  check_instance(m, instance);
+  return 2;
+}
+
+static int ff_nsensordata(const mjModel* m, int instance, int sensor_id) {
+  (void)sensor_id;
+  check_instance(m, instance);
+  return NOUT;
+}
+
+static int ff_init(const mjModel* m, mjData* d, int instance) {
+  Instance* inst = (Instance*)calloc(1, sizeof(Instance));
+  if (!inst) {
+    return -1;
+  }
+  inst->attrlen = -1;  // parse on first use
+  d->plugin_data[instance] = (uintptr_t)inst;
+  get_params(m, d, instance);
+  int id = inst->sensor_id;
+  if (id >= 0 && (m->sensor_objtype[id] != mjOBJ_SITE ||
+                  m->sensor_objid[id] < 0 || m->sensor_objid[id] >= m->nsite)) {
+    mju_error(
+        "khr3hv.flexiforce: sensor %d must be attached to a site "
+        "(objtype=\"site\" objname=\"...\")",
+        id);
+  }
+  return 0;
+}
+
+static void ff_destroy(mjData* d, int instance) {
+  Instance* inst = (Instance*)d->plugin_data[instance];
+  if (inst) {
+    free(inst->attr);
+    free(inst);
+  }
+  d->plugin_data[instance] = 0;
+}
+
+static void ff_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
+                     int instance) {
+  (void)m;
+  (void)plugin_data;
+  (void)instance;
+  plugin_state[0] = 0;  // z [m]
+  plugin_state[1] = 0;  // v [m/s]
+}
+
+static void ff_compute(const mjModel* m, mjData* d, int instance,
+                       int capability_bit) {
+  (void)capability_bit;
+  const Params* p = get_params(m, d, instance);
+  int id = ((Instance*)d->plugin_data[instance])->sensor_id;
+  if (id < 0) {
+    return;
+  }
+  const mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
+  outputs(p, press_force(m, d, id), state[0], d->sensordata + m->sensor_adr[id]);
+}
+
+static void ff_advance(const mjModel* m, mjData* d, int instance) {
+  const Params* p = get_params(m, d, instance);
+  int id = ((Instance*)d->plugin_data[instance])->sensor_id;
+  if (id < 0) {
+    return;
+  }
+  mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
+  double z = state[0], v = state[1];
+  integrate(p, press_force(m, d, id), m->opt.timestep, &z, &v);
+  state[0] = z;
+  state[1] = v;
+}
+
+mjPLUGIN_LIB_INIT(khr3hv_flexiforce) {
+  mjpPlugin plugin;
+  mjp_defaultPlugin(&plugin);
+  plugin.name = "khr3hv.flexiforce";
+  plugin.capabilityflags |= mjPLUGIN_SENSOR;
+  for (int i = 0; i < NKEY; i++) {
+    kAttributes[i] = kKeys[i].key;
+  }
+  kAttributes[NKEY] = "circuit";
+  plugin.nattribute = NKEY + 1;
+  plugin.attributes = kAttributes;
+  plugin.needstage = mjSTAGE_ACC;  // contact forces
+  plugin.nstate = ff_nstate;
+  plugin.nsensordata = ff_nsensordata;
+  plugin.init = ff_init;
+  plugin.destroy = ff_destroy;
+  plugin.reset = ff_reset;
+  plugin.compute = ff_compute;
+  plugin.advance = ff_advance;
+  mjp_registerPlugin(&plugin);
+}
