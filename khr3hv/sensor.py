@@ -1,0 +1,201 @@
+"""The FlexiForce transducer: parameters, presets and MjSpec helpers.
+
+The physics runs in the native `khr3hv.flexiforce` plugin (docs/sensor.md). This
+module holds the typed parameters (the plugin's config keys, SI units), named
+presets, a helper that puts a sensor on a site of an MjSpec, and the closed-form
+static response (eqs. 1-3 at rest) that tests and figures compare against.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from khr3hv._native import PLUGIN_NAME
+
+# Order of the plugin's outputs in sensordata.
+OUTPUTS = ("f_press", "z", "sigma", "R", "V_sensor", "V_out", "saturated")
+OUTPUT_UNITS = ("N", "m", "Pa", "Ohm", "V", "V", "1")
+NOUT = len(OUTPUTS)
+CIRCUITS = ("divider", "inverting")
+_CIRCUIT_KEYS = {"divider": ("supply", "rm"), "inverting": ("vt", "rf")}
+
+
+@dataclass(kw_only=True, frozen=True)
+class SensorParams:
+    """Config of one `khr3hv.flexiforce` sensor. Defaults: an A201 in the
+    KHR-3HV foot; the reason for each number is in docs/sensor.md."""
+
+    ms: float = 2.0e-5  # seismic mass [kg]: the active disc's mass
+    bs: float = 20.0  # damping [N s/m]: damping ratio ~0.7
+    ks: float = 1.0e7  # linear stiffness [N/m]: ~2 um at 20 N
+    kn: float = 5.0e17  # cubic stiffness [N/m^3]: ~20 % of the force at 20 N
+    young: float = 4.0e9  # Young's modulus [Pa]: PET, 3.2-5.0 GPa
+    length: float = 9.53e-3  # L [m]: A201 sensing diameter
+    width: float = 14.0e-3  # W [m]: A201 width
+    height: float = 0.203e-3  # H [m]: A201 thickness
+    pi: float = 1.6e-6  # piezoresistive coefficient [1/Pa]: R falls 70 % at 20 N
+    r0: float = 1.0e6  # stress-free resistance [Ohm]: datasheet "> 1 MOhm"
+    rmin: float = 1.0e3  # resistance floor [Ohm]: saturation below it
+    current: float = 1.0e-6  # drive current I [A]: V_sensor = 1 V unloaded
+    circuit: str = "divider"  # readout: "divider" or "inverting"
+    supply: float = 5.0  # divider supply [V]: Arduino 5 V
+    rm: float = 1.0e5  # divider measuring resistor [Ohm]
+    vt: float = 0.5  # inverting drive voltage magnitude [V]: Tekscan 0.25-1.25 V
+    rf: float = 1.0e4  # inverting feedback resistor [Ohm]: Tekscan 1k-100k
+
+    def __post_init__(self) -> None:
+        if self.circuit not in CIRCUITS:
+            raise ValueError(
+                f"sensor field 'circuit' is {self.circuit!r}; allowed: {CIRCUITS}"
+            )
+        for f in dataclasses.fields(self):
+            if f.name == "circuit":
+                continue
+            x = getattr(self, f.name)
+            if isinstance(x, bool) or not isinstance(x, int | float):
+                raise ValueError(f"sensor field {f.name!r} must be a number, got {x!r}")
+            zero_ok = f.name in ("bs", "kn", "pi")
+            if not math.isfinite(x) or (x < 0 if zero_ok else x <= 0):
+                rng = "[0, inf)" if zero_ok else "(0, inf)"
+                raise ValueError(
+                    f"sensor field {f.name!r} = {x!r} is out of range; allowed {rng}"
+                )
+        if self.rmin >= self.r0:
+            raise ValueError(
+                f"sensor field 'rmin' = {self.rmin!r} must be below r0 = {self.r0!r}"
+                "; allowed range (0, r0)"
+            )
+
+    def replace(self, **changes) -> SensorParams:
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(
+                f"unknown sensor field(s) {sorted(unknown)}; allowed: "
+                f"{[f.name for f in dataclasses.fields(self)]}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def config(self) -> dict[str, str]:
+        """The plugin config: every key that applies to this circuit."""
+        other = _CIRCUIT_KEYS[CIRCUITS[1 - CIRCUITS.index(self.circuit)]]
+        return {
+            f.name: (v if isinstance(v := getattr(self, f.name), str) else repr(v))
+            for f in dataclasses.fields(self)
+            if f.name not in other
+        }
+
+    @property
+    def natural_frequency(self) -> float:
+        """Small-load natural frequency sqrt(ks/ms) [rad/s]."""
+        return math.sqrt(self.ks / self.ms)
+
+    @property
+    def damping_ratio(self) -> float:
+        return self.bs / (2 * math.sqrt(self.ks * self.ms))
+
+
+PRESETS: dict[str, SensorParams] = {
+    "a201-khr3hv": SensorParams(),
+    # Same sensor read by Tekscan's inverting amplifier.
+    "a201-khr3hv-inverting": SensorParams(circuit="inverting"),
+}
+DEFAULT_PRESET = "a201-khr3hv"
+
+
+def preset(name: str) -> SensorParams:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown sensor preset {name!r}; allowed: {sorted(PRESETS)}"
+        ) from None
+
+
+def add_flexiforce(
+    spec: mujoco.MjSpec,
+    *,
+    name: str,
+    site: str,
+    params: SensorParams | None = None,
+) -> mujoco.MjsSensor:
+    """Add a `khr3hv.flexiforce` sensor named `name` on `site` to `spec`.
+
+    The plugin instance is named `name + "_plugin"`; the sensor refers to the
+    site through objtype/objname, so an MjSpec attach with a prefix works.
+    """
+    params = params or SensorParams()
+    spec.activate_plugin(PLUGIN_NAME)
+    inst = spec.add_plugin(name=f"{name}_plugin", plugin_name=PLUGIN_NAME, active=True)
+    inst.config = params.config()
+    sensor = spec.add_sensor(
+        name=name,
+        type=mujoco.mjtSensor.mjSENS_PLUGIN,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=site,
+    )
+    sensor.plugin.name = inst.name
+    sensor.plugin.active = True
+    return sensor
+
+
+def deflection(params: SensorParams, force) -> np.ndarray:
+    """Static deflection z [m]: the real root of ks z + kn z^3 = force."""
+    f = np.asarray(force, dtype=float)
+    if params.kn == 0:
+        return f / params.ks
+    # Cardano for the depressed cubic z^3 + p z - q = 0 with p > 0 (one real root)
+    p = params.ks / params.kn
+    q = f / params.kn
+    s = np.sqrt((q / 2) ** 2 + (p / 3) ** 3)
+    return np.cbrt(q / 2 + s) + np.cbrt(q / 2 - s)
+
+
+def readout(params: SensorParams, z, force=0.0) -> dict[str, np.ndarray]:
+    """Eqs. (2)-(3) and the readout circuit for a deflection z, as the plugin
+    computes them: each output of OUTPUTS by name."""
+    z = np.asarray(z, dtype=float)
+    L = params.length
+    sigma = (
+        96 / 5 * params.height * params.width * params.young / L**4 * (z * z - L * z)
+    )
+    r = params.r0 * (1 + params.pi * sigma)
+    saturated = r < params.rmin
+    r = np.where(saturated, params.rmin, r)
+    if params.circuit == "divider":
+        vout = params.supply * params.rm / (params.rm + r)
+    else:
+        vout = params.vt * params.rf / r
+    return {
+        "f_press": np.broadcast_to(np.asarray(force, dtype=float), z.shape).copy(),
+        "z": z,
+        "sigma": sigma,
+        "R": r,
+        "V_sensor": params.current * r,
+        "V_out": vout,
+        "saturated": saturated.astype(float),
+    }
+
+
+def steady_state(params: SensorParams, force) -> dict[str, np.ndarray]:
+    """Every output at rest under a constant force [N]."""
+    return readout(params, deflection(params, force), force)
+
+
+def saturation_force(params: SensorParams) -> float:
+    """The static force [N] above which R reaches its floor rmin."""
+    from scipy.optimize import brentq
+
+    def excess(f: float) -> float:
+        return float(steady_state(params, f)["R"][()]) - params.rmin * (1 + 1e-12)
+
+    hi = 1.0
+    while excess(hi) > 0:
+        hi *= 2
+        if hi > 1e9:
+            return math.inf
+    return brentq(excess, 0.0, hi, xtol=1e-9)
