@@ -1,0 +1,52 @@
+"""Ground models for khr3hv: geometry, compliance (k_g [N/m], damping [N s/m])
+and friction, as small typed configs with named presets.
+
+    t = khr3hv.terrains.get("non-smooth-soft")   # or a .toml path
+    t.add_to(spec)                               # before spec.compile()
+    t.metadata()
+
+See docs/terrains.md for the definitions and the k_g mapping.
+"""
+
+from ._core import (
+    CONTACT_SOLIMP,
+    CONTACT_SOLREF,
+    DESIGN_TIMESTEP,
+    GROUND_PRIORITY,
+    KINDS,
+    PREFIX,
+    Flat,
+    HeightMap,
+    Obstacles,
+    Rough,
+    Slope,
+    Steps,
+    Terrain,
+    from_dict,
+    replace,
+)
+from ._registry import PRESETS, get, load_toml, make_batch, names, preset
+
+__all__ = [
+    "CONTACT_SOLIMP",
+    "CONTACT_SOLREF",
+    "DESIGN_TIMESTEP",
+    "GROUND_PRIORITY",
+    "KINDS",
+    "PREFIX",
+    "PRESETS",
+    "Flat",
+    "HeightMap",
+    "Obstacles",
+    "Rough",
+    "Slope",
+    "Steps",
+    "Terrain",
+    "from_dict",
+    "get",
+    "load_toml",
+    "make_batch",
+    "names",
+    "preset",
+    "replace",
+]

@@ -1,0 +1,145 @@
+"""Named presets, TOML files, and batches of terrains."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from ._core import Flat, Obstacles, Rough, Slope, Steps, Terrain, from_dict, replace
+
+# Paper's grounds (docs/terrains.md gives the reasoning).
+HARD = dict(stiffness=1e5, damping=750.0, plate_mass=0.5)
+SOFT = dict(stiffness=5e3, damping=500.0, plate_mass=0.5)
+ROUGH = dict(amplitude=0.002, correlation_length=0.03, cell_size=0.005)
+
+PRESETS: dict[str, Callable[[], Terrain]] = {
+    "smooth-hard": lambda: Flat(**HARD),
+    "smooth-soft": lambda: Flat(**SOFT),
+    "non-smooth-hard": lambda: Rough(**HARD, **ROUGH, seed=1),
+    "non-smooth-soft": lambda: Rough(**SOFT, **ROUGH, seed=1),
+    "rigid-flat": lambda: Flat(),
+    "rough-large": lambda: Rough(
+        amplitude=0.004, correlation_length=0.06, cell_size=0.01, height_range=0.03
+    ),
+    "stairs-up": lambda: Steps(height=0.01, run=0.1, count=3, **HARD),
+    "stairs-down": lambda: Steps(height=-0.01, run=0.1, count=3, **HARD),
+    "obstacles": lambda: Obstacles(count=20, seed=1, **HARD),
+    "slope-5deg": lambda: Slope(angle=math.radians(5.0), **HARD),
+}
+
+
+def names() -> list[str]:
+    return sorted(PRESETS)
+
+
+def preset(name: str) -> Terrain:
+    """A fresh copy of a named preset."""
+    if name not in PRESETS:
+        raise ValueError(f"preset = {name!r} is unknown: must be one of {names()}")
+    return PRESETS[name]()
+
+
+def load_toml(path: str | Path) -> Terrain:
+    """A terrain from a TOML file: `kind` and the dataclass fields, or
+    `preset = "<name>"` and fields that override the preset's."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path.name}: malformed TOML: {e}") from None
+    if "terrain" in d and isinstance(d["terrain"], dict) and len(d) == 1:
+        d = d["terrain"]
+    where = path.name
+    if "preset" in d:
+        d = dict(d)
+        base = preset(d.pop("preset"))
+        if "kind" in d and d.pop("kind") != base.kind:
+            raise ValueError(f"{where}: kind must match preset kind {base.kind!r}")
+        fields = {**base.metadata(), **d}
+        fields.pop("effective_plate_mass", None)
+        if base.kind == "heightmap":
+            fields.setdefault("base_dir", str(path.parent))
+        return from_dict(fields, where=where)
+    return from_dict(d, where=where, base_dir=str(path.parent))
+
+
+def get(name_or_path: str | Path | Terrain) -> Terrain:
+    """A preset by name, a terrain from a .toml path, or a Terrain as is."""
+    if isinstance(name_or_path, Terrain):
+        return name_or_path
+    s = str(name_or_path)
+    if s.endswith(".toml"):
+        return load_toml(s)
+    return preset(s)
+
+
+def make_batch(
+    build_model: Callable[[Terrain], mujoco.MjModel],
+    configs: Sequence[Terrain | str],
+    nthread: int = 0,
+    **batch_kw,
+) -> mujoco.batch.Batch:
+    """One mujoco.batch.Batch, simulation i on terrain configs[i].
+
+    build_model(terrain) -> MjModel builds each scene. Where the models differ
+    only in per-simulation model fields (stiffness, damping, friction, masses),
+    those fields are expanded on the first model; otherwise (other height
+    fields, geometry) each simulation gets its own model via set_models, which
+    needs the same sizes (same kind and grid; all rigid or all compliant).
+    """
+    terrains = [get(c) for c in configs]
+    if not terrains:
+        raise ValueError("configs = [] is out of range: must hold >= 1 terrain")
+    models = [build_model(t) for t in terrains]
+    base = models[0]
+    batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
+    diffs = _differing_fields(models)
+    if diffs is not None and diffs <= mujoco.batch.MODEL_FIELDS:
+        for name in sorted(diffs):
+            arr = batch.expand(name)
+            for i, m in enumerate(models):
+                arr[i] = getattr(m, name)
+    else:
+        batch.set_models(models)
+    batch.terrains = terrains
+    return batch
+
+
+def _differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
+    """Model array fields that differ between models; None if sizes differ."""
+    base = models[0]
+    names = [
+        n
+        for n in dir(base)
+        if not n.startswith("_") and isinstance(getattr(base, n, None), np.ndarray)
+    ]
+    out: set[str] = set()
+    for m in models[1:]:
+        for n in names:
+            a, b = getattr(base, n), getattr(m, n)
+            if a.shape != b.shape:
+                return None
+            if not np.array_equal(a, b, equal_nan=True):
+                out.add(n)
+    for n in ("opt", "stat", "vis"):
+        if str(getattr(base, n)) != str(getattr(models[-1], n)):
+            return None
+    return out
+
+
+__all__ = [
+    "PRESETS",
+    "get",
+    "load_toml",
+    "make_batch",
+    "names",
+    "preset",
+    "replace",
+]
