@@ -183,6 +183,9 @@ class Rough(Terrain):
     cell_size: height-field grid spacing [m] (<= l / 4).
     height_range: vertical range [m] of the height field, centred on z = 0;
       amplitude must be <= height_range / 6 (peaks beyond +-3 RMS are clipped).
+    flat_start: radius [m] around the origin kept flat at z = 0 (blended to
+      the rough field over 2 correlation lengths), so a robot started at the
+      origin with its feet at z = 0 is not launched out of the bumps.
     """
 
     kind: ClassVar[str] = "rough"
@@ -190,9 +193,14 @@ class Rough(Terrain):
     correlation_length: float = 0.03
     cell_size: float = 0.005
     height_range: float = 0.02
+    flat_start: float = 0.1
 
     def _check(self) -> None:
         c = type(self).__name__
+        if not (0 <= self.flat_start <= min(self.extent) / 2):
+            raise _bad(
+                c, "flat_start", self.flat_start, f"in [0, {min(self.extent) / 2:g}] m"
+            )
         if not (0 < self.height_range <= 1):
             raise _bad(c, "height_range", self.height_range, "in (0, 1] m")
         if not (0 <= self.amplitude <= self.height_range / 6):
@@ -250,8 +258,18 @@ class Rough(Terrain):
     def _boxes(self):
         return []
 
+    def surface_grid(self) -> np.ndarray:
+        """height_grid() with the flat start area: what the model holds."""
+        h = self.height_grid()
+        if self.flat_start > 0:
+            x, y = self.grid()
+            r = np.hypot(x[None, :], y[:, None])
+            u = np.clip((r - self.flat_start) / (2 * self.correlation_length), 0, 1)
+            h = h * u * u * (3 - 2 * u)
+        return h
+
     def _heights(self):
-        return self.height_grid(), self.height_range
+        return self.surface_grid(), self.height_range
 
 
 @dataclass(kw_only=True)

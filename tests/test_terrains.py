@@ -118,7 +118,8 @@ def test_rough_height_field_in_model_matches_grid():
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     x, y = t.grid()
-    h = t.height_grid()
+    h = t.surface_grid()
+    assert np.array_equal(h[:, -5:], t.height_grid()[:, -5:])
     i, j = len(y) // 2 + 10, len(x) // 3
     geomid = np.zeros(1, np.int32)
     top = np.array([x[j], y[i], 0.5])
