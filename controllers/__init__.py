@@ -1,0 +1,31 @@
+"""Gait controllers: batch maps from sampled foot voltages to servo targets.
+
+    ctl = khr3hv.controllers.make("table2", nsim=20, v_ref=0.75)
+    ctrl = ctl.reset()                 # (nsim, nu) stable pose
+    ctrl = ctl.step(v_adc, t)          # v_adc (nsim, 2) [V], left first
+
+docs/gait.md describes the algorithm and its parameters.
+"""
+
+from ._base import Controller, config_class, make, make_config, names, register
+from ._gait import PHASES, GaitConfig, Sequencer, leg_ik, targets
+from .open_loop import OpenLoop, OpenLoopConfig
+from .table2 import Table2, Table2Config
+
+__all__ = [
+    "PHASES",
+    "Controller",
+    "GaitConfig",
+    "OpenLoop",
+    "OpenLoopConfig",
+    "Sequencer",
+    "Table2",
+    "Table2Config",
+    "config_class",
+    "leg_ik",
+    "make",
+    "make_config",
+    "names",
+    "register",
+    "targets",
+]

@@ -1,0 +1,85 @@
+"""Controller interface and registry.
+
+A controller maps a batch of ADC samples (nsim, nfoot) [V] and the time [s]
+to a batch of servo targets (nsim, nu) [rad] in actuator order. It sees
+nothing else: no contacts, no body pose (the robot had only its two foot
+sensors and its own commanded targets).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Controller(Protocol):
+    nsim: int
+    config: Any
+
+    def reset(self) -> np.ndarray:
+        """Back to the initial state; returns the first targets (nsim, nu)."""
+
+    def step(self, v_adc: np.ndarray, t: float) -> np.ndarray:
+        """Targets (nsim, nu) [rad] from sampled foot voltages (nsim, 2) [V]
+        (left, right) at time t [s]."""
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Internal state for logging: arrays shaped (nsim, ...)."""
+
+
+_REGISTRY: dict[str, tuple[type, type]] = {}
+
+
+def register(name: str, config_cls: type) -> Callable[[type], type]:
+    """Class decorator: register a controller class under `name` with its
+    config dataclass."""
+
+    def deco(cls: type) -> type:
+        if name in _REGISTRY:
+            raise ValueError(f"controller {name!r} is already registered")
+        _REGISTRY[name] = (cls, config_cls)
+        cls.name = name
+        return cls
+
+    return deco
+
+
+def names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def config_class(name: str) -> type:
+    return _lookup(name)[1]
+
+
+def _lookup(name: str) -> tuple[type, type]:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; allowed: {names()}") from None
+
+
+def make_config(name: str, config: Any = None, **overrides) -> Any:
+    """The controller's config: `config` (a config instance, a dict of fields
+    or None for defaults) with `overrides` applied."""
+    cfg_cls = config_class(name)
+    if config is None:
+        config = cfg_cls()
+    elif isinstance(config, dict):
+        config = cfg_cls(**config)
+    elif not isinstance(config, cfg_cls):
+        raise TypeError(
+            f"config for {name!r} must be {cfg_cls.__name__}, a dict or None; "
+            f"got {type(config).__name__}"
+        )
+    return dataclasses.replace(config, **overrides) if overrides else config
+
+
+def make(name: str, nsim: int, config: Any = None, **overrides) -> Controller:
+    """A registered controller for a batch of nsim simulations."""
+    cls, _ = _lookup(name)
+    return cls(nsim=nsim, config=make_config(name, config, **overrides))

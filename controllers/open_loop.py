@@ -1,0 +1,30 @@
+"""`open-loop`: Table II's primitives triggered by a clock, not the sensors:
+the baseline the paper argues against. The lift follows the weight shift
+after a fixed dwell, whatever the feet read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._base import register
+from ._gait import GaitConfig, Sequencer
+
+
+@dataclass(kw_only=True, frozen=True)
+class OpenLoopConfig(GaitConfig):
+    """GaitConfig plus dwell_time [s]: the wait after the shift, chosen as
+    about what the sensor gate takes on hard ground."""
+
+    dwell_time: float = 0.1
+    # kept so that metrics needing a threshold (transit delay) have one
+    v_ref: float = 0.75
+
+
+@register("open-loop", OpenLoopConfig)
+class OpenLoop(Sequencer):
+    """Batch clock-driven gait: step(v_adc, t) ignores v_adc."""
+
+    def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
+        return (t - self.t0) >= self.config.dwell_time - 1e-9

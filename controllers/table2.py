@@ -1,0 +1,44 @@
+"""`table2`: the paper's threshold gait (its Table II).
+
+    start in the stable position
+    for i in 1..N: if V_L > V_REF move the right leg; if V_R > V_REF move the
+    left leg
+    return to the stable position
+
+The weight shift onto the stance foot is commanded; the lift of the other
+leg waits until the stance foot's sampled voltage exceeds V_REF, i.e. until
+the swing foot is (nearly) unloaded, however long the ground takes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._base import register
+from ._gait import LEFT, GaitConfig, Sequencer
+
+
+@dataclass(kw_only=True, frozen=True)
+class Table2Config(GaitConfig):
+    """GaitConfig plus the threshold. v_ref [V]: between the double-support
+    readout (~0.60 V, 6.7 N per foot) and the single-support one (~0.84 V,
+    13.4 N): 0.75 V is 11.3 N, 84 % of the weight on the stance foot."""
+
+    v_ref: float = 0.75
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 < self.v_ref < 5:
+            raise ValueError(f"v_ref = {self.v_ref!r}: must be in (0, 5) V")
+
+
+@register("table2", Table2Config)
+class Table2(Sequencer):
+    """Batch Table II controller: step(v_adc (nsim, 2) [V], t [s]) -> targets."""
+
+    def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
+        # stance left: V_L > V_REF moves the right leg; stance right: V_R
+        v_stance = np.where(self.stance == LEFT, v_adc[:, 0], v_adc[:, 1])
+        return v_stance > self.config.v_ref

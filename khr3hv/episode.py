@@ -1,0 +1,305 @@
+"""Episodes: nsim runs of one controller in one mujoco.batch.Batch, and their
+metrics from simulator ground truth.
+
+The controller sees only the MCU's ADC samples of each foot's V_out and the
+time; the metrics below use the simulator's state (docs/gait.md):
+
+- fall: torso height below FALL_HEIGHT_FRACTION of the standing height, or
+  torso tilt (angle of its z axis from vertical) above FALL_TILT.
+- completed step: a foot leaves the ground (pad force f_press <= CONTACT_FORCE
+  for at least MIN_AIR_TIME), rises at least MIN_LIFT above its lift-off
+  height, and touches down again.
+- step duration: time between successive completed-step touchdowns.
+- transit delay: from a completed step's touchdown to the first control tick
+  at which that foot's V_out exceeds V_REF (none if it lifts first).
+- forward progress: torso x travelled (at the fall, for a fallen robot).
+
+Physics runs at the model's 1 ms; the controller every ADC period (10 ms):
+the batch steps nstep = period / timestep between controller calls, so
+metrics have the control period's resolution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from khr3hv import controllers, robot, scene, terrains
+from khr3hv.mcu import MCU, ADCConfig
+from khr3hv.sensor import DEFAULT_PRESET, NOUT, OUTPUTS
+
+FALL_HEIGHT_FRACTION = 0.6
+FALL_TILT = math.radians(45)
+CONTACT_FORCE = 0.1  # [N] on the foot pad: contact
+MIN_AIR_TIME = 0.03  # [s]
+MIN_LIFT = 0.005  # [m]
+_F, _V = OUTPUTS.index("f_press"), OUTPUTS.index("V_out")
+
+
+@dataclass(kw_only=True)
+class EpisodeConfig:
+    """One batch of episodes.
+
+    terrain: a preset name, .toml path or Terrain, or one per episode.
+    controller / controller_config: a registered controller and its config
+      (None: defaults; a dict: fields).
+    adc: the MCU's ADC (its period is the control period).
+    duration [s]; sensor preset; pads ("single" or "quad": summed per foot).
+    vary_terrain_seed: episode seed s also seeds generated terrain (rough
+      height fields) via terrains.replace(t, seed=s).
+    perturb_xy [m], perturb_yaw [rad]: initial torso offset and heading drawn
+      uniformly in +-these from the episode seed.
+    """
+
+    terrain: Any = "smooth-hard"
+    controller: str = "table2"
+    controller_config: Any = None
+    adc: ADCConfig = field(default_factory=ADCConfig)
+    duration: float = 10.0
+    sensor: str = DEFAULT_PRESET
+    pads: str = "single"
+    vary_terrain_seed: bool = True
+    perturb_xy: float = 0.002
+    perturb_yaw: float = 0.02
+
+
+@dataclass
+class EpisodeResult:
+    """metrics: name -> (nsim,) array; trace: name -> (nticks, ...) arrays or
+    None; seeds and terrain metadata per episode."""
+
+    seeds: list[int]
+    terrains: list[dict]
+    metrics: dict[str, np.ndarray]
+    trace: dict[str, np.ndarray] | None = None
+    config: EpisodeConfig | None = None
+
+    def per_episode(self) -> list[dict]:
+        return [
+            {"seed": s, **{k: v[i].item() for k, v in self.metrics.items()}}
+            for i, s in enumerate(self.seeds)
+        ]
+
+    def summary(self) -> dict[str, float]:
+        m = self.metrics
+        return {
+            "episodes": len(self.seeds),
+            "falls": int(m["fell"].sum()),
+            "steps_min": int(m["steps"].min()),
+            "steps_mean": float(m["steps"].mean()),
+            "distance_min_m": float(m["distance_m"].min()),
+            "distance_mean_m": float(m["distance_m"].mean()),
+            "mean_step_s": float(np.nanmean(m["mean_step_s"])),
+            "mean_transit_delay_s": float(np.nanmean(m["mean_transit_delay_s"])),
+        }
+
+
+def _terrain_list(config: EpisodeConfig, seeds: Sequence[int]) -> list:
+    t = config.terrain
+    if isinstance(t, list | tuple):
+        if len(t) != len(seeds):
+            raise ValueError(f"{len(t)} terrains for {len(seeds)} seeds")
+        ts = [terrains.get(x) for x in t]
+    else:
+        ts = [terrains.get(t)] * len(seeds)
+    if config.vary_terrain_seed:
+        ts = [terrains.replace(x, seed=int(s)) for x, s in zip(ts, seeds, strict=True)]
+    return ts
+
+
+def _sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
+    """sensordata start address of each pad sensor, grouped left, right."""
+    names = robot.sensor_names(pads)
+    per = len(names) // 2
+    adr = [int(model.sensor(n).adr[0]) for n in names]
+    return [adr[:per], adr[per:]]
+
+
+def run(
+    config: EpisodeConfig | None = None,
+    seeds: Sequence[int] = (0,),
+    *,
+    trace: bool = False,
+    nthread: int = 0,
+) -> EpisodeResult:
+    """Run len(seeds) episodes in one Batch; deterministic for given seeds."""
+    config = config or EpisodeConfig()
+    seeds = [int(s) for s in seeds]
+    nsim = len(seeds)
+    if nsim < 1:
+        raise ValueError("seeds must hold at least one seed")
+    ts = _terrain_list(config, seeds)
+
+    def build(t):
+        return scene.build_model(terrain=t, sensor=config.sensor, pads=config.pads)
+
+    batch = terrains.make_batch(build, ts, nthread=nthread)
+    model = batch.model
+    dt = model.opt.timestep
+    nstep = round(config.adc.period / dt)
+    if nstep < 1 or abs(nstep * dt - config.adc.period) > 1e-9:
+        raise ValueError(
+            f"adc.period = {config.adc.period!r} s must be a multiple of the "
+            f"timestep {dt!r} s"
+        )
+    period = nstep * dt
+    nticks = round(config.duration / period)
+
+    qpos, ctrl = batch.bind("qpos"), batch.bind("ctrl")
+    sdata = batch.bind("sensordata")
+    xpos, xmat = batch.bind("xpos"), batch.bind("xmat")
+    torso = model.body(robot.TORSO_BODY).id
+    feet = [model.body(robot.FOOT_BODIES[s]).id for s in robot.SIDES]
+    sadr = _sensor_slices(model, config.pads)
+
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
+    batch.reset(keyframe=key, stage=mujoco.mjtStage.mjSTAGE_NONE)
+    root = model.joint(robot.ROOT_JOINT).qposadr[0]
+    for i, s in enumerate(seeds):
+        rng = np.random.default_rng([s, 7])
+        dx, dy = rng.uniform(-1, 1, 2) * config.perturb_xy
+        yaw = rng.uniform(-1, 1) * config.perturb_yaw
+        qpos[i, root : root + 2] += (dx, dy)
+        qpos[i, root + 3 : root + 7] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+    batch.forward()
+
+    ctl = controllers.make(config.controller, nsim, config.controller_config)
+    mcu = MCU(config.adc, nsim=nsim, nchannel=2, seed=seeds)
+    v_ref = float(getattr(ctl.config, "v_ref", np.nan))
+    ctrl[:] = ctl.reset()
+
+    def read():
+        f = np.stack([sdata[:, [a + _F for a in side]].sum(1) for side in sadr], 1)
+        v = np.stack([sdata[:, [a + _V for a in side]].mean(1) for side in sadr], 1)
+        return f, v
+
+    m = _Metrics(nsim, v_ref, period)
+    x_start = xpos[:, torso, 0].copy()
+    tr = {} if trace else None
+    for k in range(nticks):
+        t = k * period
+        f, v = read()
+        counts, volts = mcu.read(v)
+        ctrl[:] = ctl.step(volts, t)
+        m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8])
+        if tr is not None:
+            st = ctl.state()
+            row = {
+                "time": np.float64(t),
+                "v_out": v,
+                "adc_counts": counts,
+                "f_press": f,
+                "contact": f > CONTACT_FORCE,
+                "foot_x": xpos[:, feet, 0].copy(),
+                "foot_z": xpos[:, feet, 2].copy(),
+                "torso_pos": xpos[:, torso].copy(),
+                "torso_zaxis": xmat[:, torso, 2::3].copy(),
+                **{f"ctl_{n}": a for n, a in st.items()},
+            }
+            for n, a in row.items():
+                tr.setdefault(n, []).append(a)
+        batch.step(nstep=nstep)
+    metrics = m.finish(x_start, xpos[:, torso, 0])
+    if tr is not None:
+        tr = {n: np.stack(a) for n, a in tr.items()}
+    return EpisodeResult(
+        seeds=seeds,
+        terrains=[t.metadata() for t in ts],
+        metrics=metrics,
+        trace=tr,
+        config=config,
+    )
+
+
+class _Metrics:
+    """Ground-truth bookkeeping per control tick, vectorised over sims."""
+
+    def __init__(self, nsim: int, v_ref: float, period: float):
+        self.nsim, self.v_ref, self.period = nsim, v_ref, period
+        self.min_air = max(1, math.ceil(MIN_AIR_TIME / period - 1e-9))
+        self.fell = np.zeros(nsim, bool)
+        self.fall_time = np.full(nsim, np.nan)
+        self.x_fall = np.full(nsim, np.nan)
+        self.air = np.zeros((nsim, 2), np.int64)  # ticks out of contact
+        self.z_off = np.zeros((nsim, 2))  # foot z at lift-off
+        self.z_max = np.zeros((nsim, 2))
+        self.pending = np.full((nsim, 2), np.nan)  # touchdown time awaiting V_REF
+        self.touchdowns: list[list[float]] = [[] for _ in range(nsim)]
+        self.delays: list[list[float]] = [[] for _ in range(nsim)]
+        self.peak = np.zeros((nsim, 2))
+        self.was_contact = np.ones((nsim, 2), bool)
+
+    def update(self, k, t, f, v, foot_z, torso_pos, torso_zz):
+        live = ~self.fell
+        fall = live & (
+            (torso_pos[:, 2] < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT)
+            | (np.clip(torso_zz, -1, 1) < math.cos(FALL_TILT))
+        )
+        self.fell |= fall
+        self.fall_time[fall] = t
+        self.x_fall[fall] = torso_pos[fall, 0]
+        live = ~self.fell
+        self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
+        contact = f > CONTACT_FORCE
+        lift = ~contact & self.was_contact
+        self.z_off[lift] = foot_z[lift]
+        self.z_max[lift] = foot_z[lift]
+        self.pending[lift] = np.nan
+        self.z_max = np.where(~contact, np.maximum(self.z_max, foot_z), self.z_max)
+        land = contact & ~self.was_contact
+        step = (
+            land
+            & (self.air >= self.min_air)
+            & (self.z_max - self.z_off >= MIN_LIFT)
+            & live[:, None]
+        )
+        for i, j in zip(*np.nonzero(step), strict=True):
+            self.touchdowns[i].append(t)
+            self.pending[i, j] = t
+        cross = ~np.isnan(self.pending) & (v > self.v_ref) & live[:, None]
+        for i, j in zip(*np.nonzero(cross), strict=True):
+            self.delays[i].append(t - self.pending[i, j])
+            self.pending[i, j] = np.nan
+        self.air = np.where(contact, 0, self.air + 1)
+        self.was_contact = contact
+
+    def finish(self, x_start, x_end) -> dict[str, np.ndarray]:
+        x = np.where(self.fell, self.x_fall, x_end)
+
+        def mean(a):
+            return float(np.mean(a)) if len(a) else np.nan
+
+        return {
+            "fell": self.fell.copy(),
+            "fall_time_s": self.fall_time.copy(),
+            "steps": np.array([len(td) for td in self.touchdowns]),
+            "distance_m": x - x_start,
+            "mean_step_s": np.array([mean(np.diff(td)) for td in self.touchdowns]),
+            "mean_transit_delay_s": np.array([mean(d) for d in self.delays]),
+            "peak_force_l_n": self.peak[:, 0].copy(),
+            "peak_force_r_n": self.peak[:, 1].copy(),
+        }
+
+
+def replace(config: EpisodeConfig, **changes) -> EpisodeConfig:
+    return dataclasses.replace(config, **changes)
+
+
+__all__ = [
+    "CONTACT_FORCE",
+    "FALL_HEIGHT_FRACTION",
+    "FALL_TILT",
+    "MIN_AIR_TIME",
+    "MIN_LIFT",
+    "NOUT",
+    "EpisodeConfig",
+    "EpisodeResult",
+    "replace",
+    "run",
+]

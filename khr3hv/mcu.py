@@ -1,0 +1,107 @@
+"""The micro-computer in front of the gait controller: an ADC that samples
+each foot sensor's readout voltage V_out once per control period.
+
+Defaults: 10 bit over 0..5 V (Arduino Uno; the RCB-3 read its AD as 1024
+counts over 5 V, REFERENCE section 2), 10 ms period. Optional Gaussian noise
+[V] is added before quantisation; each simulation of a batch draws from its
+own seed, so an episode's noise does not depend on the batch it runs in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+_BLOCK = 1024  # samples drawn per refill: keeps the per-sim loop off the hot path
+
+
+@dataclass(kw_only=True, frozen=True)
+class ADCConfig:
+    """bits: resolution; full_scale [V]: input range 0..full_scale;
+    period [s]: sampling (= control) period; noise [V]: std of Gaussian noise
+    added to V_out before quantisation."""
+
+    bits: int = 10
+    full_scale: float = 5.0
+    period: float = 0.01
+    noise: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.bits, int) and 1 <= self.bits <= 24):
+            raise ValueError(f"bits = {self.bits!r}: must be an integer in [1, 24]")
+        if not (math.isfinite(self.full_scale) and self.full_scale > 0):
+            raise ValueError(f"full_scale = {self.full_scale!r}: must be > 0 V")
+        if not (math.isfinite(self.period) and self.period > 0):
+            raise ValueError(f"period = {self.period!r}: must be > 0 s")
+        if not (math.isfinite(self.noise) and self.noise >= 0):
+            raise ValueError(f"noise = {self.noise!r}: must be >= 0 V")
+
+    @property
+    def levels(self) -> int:
+        return 1 << self.bits
+
+    @property
+    def lsb(self) -> float:
+        """Volts per count."""
+        return self.full_scale / self.levels
+
+
+class MCU:
+    """ADC sampling for nsim simulations x nchannel inputs.
+
+    read(v_out) -> (counts, volts): counts = floor(V / lsb) clipped to
+    0..levels-1 (an Arduino's analogRead), volts = counts * lsb.
+    """
+
+    def __init__(
+        self,
+        config: ADCConfig | None = None,
+        *,
+        nsim: int = 1,
+        nchannel: int = 2,
+        seed: int | Sequence[int] = 0,
+    ):
+        self.config = config or ADCConfig()
+        self.nsim, self.nchannel = nsim, nchannel
+        seeds = [seed] * nsim if isinstance(seed, int | np.integer) else list(seed)
+        if len(seeds) != nsim:
+            raise ValueError(f"{len(seeds)} seeds for nsim = {nsim}")
+        self.seeds = [int(s) for s in seeds]
+        self.reset()
+
+    def reset(self) -> None:
+        self._rngs = [np.random.default_rng(s) for s in self.seeds]
+        self._noise = np.zeros((self.nsim, 0, self.nchannel))
+        self._k = 0
+
+    def _draw(self) -> np.ndarray:
+        if self._k >= self._noise.shape[1]:
+            shape = (_BLOCK, self.nchannel)
+            self._noise = np.stack([r.standard_normal(shape) for r in self._rngs])
+            self._k = 0
+        out = self._noise[:, self._k]
+        self._k += 1
+        return out
+
+    def quantize(self, v: np.ndarray) -> np.ndarray:
+        c = self.config
+        counts = np.floor(np.asarray(v, dtype=float) / c.lsb)
+        return np.clip(counts, 0, c.levels - 1).astype(np.int64)
+
+    def to_volts(self, counts: np.ndarray) -> np.ndarray:
+        return np.asarray(counts, dtype=float) * self.config.lsb
+
+    def read(self, v_out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sample V_out (nsim, nchannel) [V]: (counts, sampled volts)."""
+        v = np.asarray(v_out, dtype=float)
+        if v.shape != (self.nsim, self.nchannel):
+            raise ValueError(
+                f"v_out has shape {v.shape}; expected ({self.nsim}, {self.nchannel})"
+            )
+        if self.config.noise > 0:
+            v = v + self.config.noise * self._draw()
+        counts = self.quantize(v)
+        return counts, self.to_volts(counts)
