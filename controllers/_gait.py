@@ -41,14 +41,14 @@ class GaitConfig:
     """
 
     n_steps: int = 8  # N foot-steps before the closing step
-    step_length: float = 0.03  # [m] swing foot lands this far ahead of the stance foot
+    step_length: float = 0.025  # [m] swing foot lands this far ahead of the stance foot
     lift_height: float = 0.02  # [m] foot lift above the unloaded height
     shift_roll: float = (
         0.14  # [rad] weight-shift angle: CoM 4 mm inside the sole centre
     )
     unload: float = 0.004  # [m] swing leg shortening during the shift
-    settle_time: float = 0.3  # [s] stable stance before the first step
-    shift_time: float = 0.8  # [s] weight shift (and body forward) in double support
+    settle_time: float = 0.2  # [s] stable stance before the first step
+    shift_time: float = 1.0  # [s] weight shift (and body forward) in double support
     lift_time: float = 0.12  # [s]
     swing_time: float = 0.2  # [s]
     down_time: float = 0.2  # [s]

@@ -1,0 +1,46 @@
+"""Measured gait results per preset (docs/gait.md): 5 seeds, 10 s each.
+
+.venv/bin/python scripts/gait_results.py [--controller table2]
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+from khr3hv import episode
+from khr3hv.mcu import ADCConfig
+
+PRESETS = ("smooth-hard", "smooth-soft", "non-smooth-hard", "non-smooth-soft")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--controller", default="table2")
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--nthread", type=int, default=0)
+    a = ap.parse_args()
+    print(
+        "| preset | falls | steps (min/mean) | distance m (min/mean) "
+        "| mean step s | mean transit delay ms | wall s |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name in PRESETS:
+        cfg = episode.EpisodeConfig(
+            terrain=name, controller=a.controller, adc=ADCConfig(noise=0.005)
+        )
+        t = time.perf_counter()
+        r = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread)
+        s, m = r.summary(), r.metrics
+        print(
+            f"| {name} | {s['falls']}/{s['episodes']} | {s['steps_min']} / "
+            f"{s['steps_mean']:.1f} | {s['distance_min_m']:.3f} / "
+            f"{s['distance_mean_m']:.3f} | {s['mean_step_s']:.2f} | "
+            f"{1e3 * np.nanmean(m['mean_transit_delay_s']):.1f} | "
+            f"{time.perf_counter() - t:.0f} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,207 @@
+"""Controller logic on synthetic voltage sequences (no physics)."""
+
+import inspect
+
+import numpy as np
+import pytest
+from khr3hv.controllers import _gait as g
+
+from khr3hv import controllers, robot
+from khr3hv.mcu import MCU, ADCConfig
+
+LOW, HIGH = 0.60, 0.85  # double- and single-support readouts [V]
+DT = 0.01
+
+
+def run(ctl, volts_fn, seconds):
+    """Drive ctl with volts_fn(t, ctl) -> (nsim, 2) and log phase/stance."""
+    log = []
+    for k in range(round(seconds / DT)):
+        t = k * DT
+        ctrl = ctl.step(volts_fn(t, ctl), t)
+        log.append((t, ctl.phase.copy(), ctl.stance.copy(), ctrl))
+    return log
+
+
+def loaded_stance(t, ctl):
+    """The foot the controller shifted onto reads HIGH once the shift is done."""
+    v = np.full((ctl.nsim, 2), LOW)
+    waiting = ctl.phase == g.WAIT
+    v[waiting, ctl.stance[waiting]] = HIGH
+    return v
+
+
+def test_registry():
+    assert {"table2", "open-loop"} <= set(controllers.names())
+    c = controllers.make("table2", 4, v_ref=0.7)
+    assert c.config.v_ref == 0.7 and c.nsim == 4
+    assert isinstance(c, controllers.Controller)
+    with pytest.raises(ValueError, match="unknown controller"):
+        controllers.make("nope", 1)
+    with pytest.raises(TypeError):
+        controllers.make("table2", 1, config=controllers.OpenLoopConfig())
+
+
+def test_step_signature_takes_only_samples_and_time():
+    for name in controllers.names():
+        cls = controllers._base._lookup(name)[0]
+        params = list(inspect.signature(cls.step).parameters)
+        assert params == ["self", "v_adc", "t"], name
+        assert list(inspect.signature(cls.gate).parameters) == ["self", "v_adc", "t"]
+
+
+def test_batch_shapes_and_stable_start():
+    c = controllers.make("table2", 7)
+    ctrl = c.reset()
+    assert ctrl.shape == (7, robot.NJOINT)
+    np.testing.assert_allclose(
+        ctrl[3], robot.ctrl_vector(robot.STABLE_CTRL), atol=1e-12
+    )
+    out = c.step(np.full((7, 2), LOW), 0.0)
+    assert out.shape == (7, robot.NJOINT)
+    with pytest.raises(ValueError, match="shape"):
+        c.step(np.zeros((6, 2)), 0.0)
+
+
+def test_ik_round_trip():
+    x = np.array([-0.02, 0.0, 0.025])
+    h = np.array([0.0, 0.02, 0.01])
+    hip, knee, ankle = controllers.leg_ik(x, h, robot.STABLE_BEND)
+    # forward kinematics of the sagittal chain
+    xa = -g.THIGH * np.sin(hip) - g.SHANK * np.sin(hip + knee)
+    za = g.THIGH * np.cos(hip) + g.SHANK * np.cos(hip + knee)
+    z0 = (g.THIGH + g.SHANK) * np.cos(robot.STABLE_BEND)
+    np.testing.assert_allclose(xa, x, atol=1e-12)
+    np.testing.assert_allclose(z0 - za, h, atol=1e-12)
+    np.testing.assert_allclose(hip + knee + ankle, 0, atol=1e-12)  # flat foot
+
+
+def test_table2_waits_below_vref():
+    """Both feet at the double-support reading: never lifts a leg."""
+    c = controllers.make("table2", 3)
+    log = run(c, lambda t, ctl: np.full((3, 2), LOW), 5.0)
+    phases = np.array([p for _, p, _, _ in log])
+    assert (phases <= g.WAIT).all()
+    assert (phases[-1] == g.WAIT).all()
+
+
+def test_table2_decision_rule():
+    """V_L > V_REF moves the right leg; V_R > V_REF moves the left leg."""
+    c = controllers.make("table2", 2)
+    c.reset()
+    t = 0.0
+    while not (c.phase == g.WAIT).all():
+        c.step(np.full((2, 2), LOW), t)
+        t += DT
+    assert (c.stance == g.LEFT).all()  # the first shift is onto the left foot
+    # sim 0: left loaded; sim 1: only the right foot (wrong one) loaded
+    v = np.array([[HIGH, LOW], [LOW, HIGH]])
+    c.step(v, t)
+    assert c.phase[0] == g.LIFT and c.phase[1] == g.WAIT
+    # the right leg lifts in sim 0: its lift param rises, the left's does not
+    for _ in range(20):
+        t += DT
+        c.step(v, t)
+    assert c.params[0, g.HR] > c.params[0, g.HL] + 0.01
+    assert c.params[1, g.HR] < 0.01  # still waiting
+
+
+def test_n_steps_then_return_to_stable():
+    n = 3
+    c = controllers.make("table2", 2, n_steps=n)
+    log = run(c, loaded_stance, 20.0)
+    phases = np.array([p for _, p, _, _ in log])
+    stances = np.array([s for _, _, s, _ in log])
+    assert (phases[-1] == g.DONE).all()
+    # lifts: n steps plus the closing step, alternating right, left, ...
+    lifts = np.nonzero((phases[1:, 0] == g.LIFT) & (phases[:-1, 0] != g.LIFT))[0] + 1
+    assert len(lifts) == n + 1
+    swing = 1 - stances[lifts, 0]
+    assert list(swing) == [g.RIGHT if i % 2 == 0 else g.LEFT for i in range(n + 1)]
+    np.testing.assert_allclose(
+        log[-1][3][0], robot.ctrl_vector(robot.STABLE_CTRL), atol=1e-12
+    )
+    assert (c.steps == n).all()
+
+
+def test_sensor_timing_changes_gait_timing():
+    """A later threshold crossing delays the lift by the same time."""
+
+    def delayed(delay):
+        def fn(t, ctl):
+            v = np.full((ctl.nsim, 2), LOW)
+            w = (ctl.phase == g.WAIT) & (t - ctl.t0 >= delay - 1e-9)
+            v[w, ctl.stance[w]] = HIGH
+            return v
+
+        return fn
+
+    first_lift = []
+    for delay in (0.0, 0.3):
+        log = run(controllers.make("table2", 1), delayed(delay), 4.0)
+        first_lift.append(next(t for t, p, _, _ in log if p[0] == g.LIFT))
+    assert first_lift[1] - first_lift[0] == pytest.approx(0.3, abs=DT + 1e-9)
+
+
+def test_open_loop_ignores_sensors():
+    a = controllers.make("open-loop", 2, n_steps=2)
+    b = controllers.make("open-loop", 2, n_steps=2)
+    rng = np.random.default_rng(0)
+    for k in range(800):
+        t = k * DT
+        ua = a.step(np.full((2, 2), LOW), t)
+        ub = b.step(rng.uniform(0, 5, (2, 2)), t)
+        np.testing.assert_array_equal(ua, ub)
+    assert (a.phase == g.DONE).all()
+
+
+def test_open_loop_dwell():
+    c = controllers.make("open-loop", 1, dwell_time=0.25)
+    log = run(c, lambda t, ctl: np.full((1, 2), LOW), 3.0)
+    t_wait = next(t for t, p, _, _ in log if p[0] == g.WAIT)
+    t_lift = next(t for t, p, _, _ in log if p[0] == g.LIFT)
+    assert t_lift - t_wait == pytest.approx(0.25, abs=DT + 1e-9)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="shift_roll"):
+        controllers.Table2Config(shift_roll=0.3)
+    with pytest.raises(ValueError, match="v_ref"):
+        controllers.Table2Config(v_ref=6.0)
+    with pytest.raises(ValueError, match="n_steps"):
+        controllers.Table2Config(n_steps=-1)
+
+
+# -- the ADC ----------------------------------------------------------------
+
+
+def test_adc_quantisation():
+    mcu = MCU(ADCConfig(), nsim=2)
+    lsb = 5.0 / 1024
+    v = np.array([[0.0, 0.75], [4.999, 7.0]])
+    counts, volts = mcu.read(v)
+    assert counts.tolist() == [[0, int(0.75 / lsb)], [1023, 1023]]
+    np.testing.assert_allclose(volts, counts * lsb)
+    assert np.all(np.abs(volts[:, :1] - v[:, :1]) < lsb)
+    c8 = MCU(ADCConfig(bits=8), nsim=1).read(np.array([[1.0, 0.0]]))[0]
+    assert c8[0, 0] == int(1.0 / (5.0 / 256))
+
+
+def test_adc_noise_and_seed():
+    cfg = ADCConfig(noise=0.01)
+    v = np.full((3, 2), 0.7)
+    a = MCU(cfg, nsim=3, seed=[1, 2, 3])
+    b = MCU(cfg, nsim=3, seed=[1, 2, 3])
+    ra = np.array([a.read(v)[1] for _ in range(2000)])
+    rb = np.array([b.read(v)[1] for _ in range(2000)])
+    np.testing.assert_array_equal(ra, rb)  # same seeds, same samples
+    assert not np.array_equal(ra[:, 0], ra[:, 1])  # seeds differ per sim
+    assert ra.std() == pytest.approx(0.01, rel=0.1)
+    assert ra.mean() == pytest.approx(0.7 - 5 / 1024 / 2, abs=1e-3)
+    # one sim's noise does not depend on the batch it runs in
+    c = MCU(cfg, nsim=1, seed=2)
+    rc = np.array([c.read(v[:1])[1] for _ in range(2000)])
+    np.testing.assert_array_equal(rc[:, 0], ra[:, 1])
+    # no noise: exact quantisation, seed irrelevant
+    q = MCU(ADCConfig(), nsim=3, seed=5).read(v)[1]
+    np.testing.assert_array_equal(q, MCU(ADCConfig(), nsim=3, seed=9).read(v)[1])

@@ -1,0 +1,78 @@
+"""Episode runner: determinism, metrics and trace on short runs."""
+
+import numpy as np
+import pytest
+
+from khr3hv import episode
+from khr3hv.mcu import ADCConfig
+
+
+@pytest.fixture(scope="module")
+def short():
+    cfg = episode.EpisodeConfig(duration=3.0, adc=ADCConfig(noise=0.005))
+    return cfg, episode.run(cfg, seeds=[0, 1], trace=True, nthread=2)
+
+
+def test_metrics_and_trace(short):
+    cfg, r = short
+    m = r.metrics
+    for k in (
+        "fell",
+        "fall_time_s",
+        "steps",
+        "distance_m",
+        "mean_step_s",
+        "mean_transit_delay_s",
+        "peak_force_l_n",
+        "peak_force_r_n",
+    ):
+        assert m[k].shape == (2,), k
+    assert not m["fell"].any() and np.isnan(m["fall_time_s"]).all()
+    assert (m["steps"] >= 1).all()
+    tr = r.trace
+    n = len(tr["time"])
+    assert n == 300
+    np.testing.assert_allclose(np.diff(tr["time"]), 0.01)
+    assert tr["v_out"].shape == (n, 2, 2) and tr["adc_counts"].shape == (n, 2, 2)
+    assert tr["foot_x"].shape == (n, 2, 2) and tr["torso_pos"].shape == (n, 2, 3)
+    assert tr["ctl_phase"].shape == (n, 2)
+    # the ADC counts are the quantised readout (noise 5 mV ~ 1 count)
+    lsb = 5 / 1024
+    assert np.abs(tr["adc_counts"] * lsb - tr["v_out"]).max() < 6 * 0.005 + lsb
+    assert len(r.per_episode()) == 2 and r.per_episode()[1]["seed"] == 1
+
+
+def test_deterministic(short):
+    cfg, r = short
+    again = episode.run(cfg, seeds=[1], trace=True, nthread=1)
+    np.testing.assert_array_equal(
+        again.trace["torso_pos"][:, 0], r.trace["torso_pos"][:, 1]
+    )
+    for k, v in again.metrics.items():
+        np.testing.assert_array_equal(v[0], r.metrics[k][1])
+
+
+def test_seed_varies_episode(short):
+    _, r = short
+    assert not np.array_equal(r.trace["torso_pos"][:, 0], r.trace["torso_pos"][:, 1])
+
+
+def test_terrain_seed_follows_episode_seed():
+    cfg = episode.EpisodeConfig(terrain="non-smooth-hard", duration=0.05)
+    r = episode.run(cfg, seeds=[3, 4])
+    assert [t["seed"] for t in r.terrains] == [3, 4]
+
+
+def test_fall_detected():
+    # an absurd step length topples the robot
+    cfg = episode.EpisodeConfig(
+        duration=4.0, controller="open-loop", controller_config={"step_length": 0.09}
+    )
+    r = episode.run(cfg, seeds=[0])
+    assert r.metrics["fell"][0] and 0 < r.metrics["fall_time_s"][0] < 4.0
+
+
+def test_bad_period():
+    cfg = episode.EpisodeConfig(adc=ADCConfig(period=0.0105), duration=0.1)
+    with pytest.raises(ValueError, match="multiple of the timestep"):
+        episode.run(cfg)

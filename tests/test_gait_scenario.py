@@ -1,0 +1,36 @@
+"""Scenario: the table2 robot walks on the paper's four grounds.
+
+Seeds 0..4 per preset vary the ADC noise (5 mV, ~1 count), the rough height
+field (terrains.replace(t, seed=s)) and the initial torso offset/heading
+(+-2 mm, +-0.02 rad). The 5 episodes of a preset run in one Batch.
+"""
+
+import numpy as np
+import pytest
+
+from khr3hv import episode
+from khr3hv.mcu import ADCConfig
+
+# Not yet robust on rough ground (1-2 falls in 5 seeds, docs/gait.md): kept
+# as non-strict xfail so a fix shows up as XPASS.
+_ROUGH = pytest.mark.xfail(reason="table2 falls on some rough seeds", strict=False)
+PRESETS = (
+    "smooth-hard",
+    "smooth-soft",
+    pytest.param("non-smooth-hard", marks=_ROUGH),
+    pytest.param("non-smooth-soft", marks=_ROUGH),
+)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", PRESETS)
+def test_table2_walks(terrain):
+    cfg = episode.EpisodeConfig(
+        terrain=terrain, controller="table2", duration=10.0, adc=ADCConfig(noise=0.005)
+    )
+    r = episode.run(cfg, seeds=range(5), nthread=2)
+    m = r.metrics
+    assert not m["fell"].any(), r.per_episode()
+    assert (m["steps"] >= 6).all(), m["steps"]
+    assert (m["distance_m"] >= 0.10).all(), m["distance_m"]
+    assert np.isfinite(m["mean_transit_delay_s"]).all()
