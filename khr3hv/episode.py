@@ -245,7 +245,9 @@ class _Metrics:
         self.fall_time[fall] = t
         self.x_fall[fall] = torso_pos[fall, 0]
         live = ~self.fell
-        self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
+        # tick 0 is the reset's forward pass (no warm start): a force spike
+        if k > 0:
+            self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
         contact = f > CONTACT_FORCE
         lift = ~contact & self.was_contact
         self.z_off[lift] = foot_z[lift]
