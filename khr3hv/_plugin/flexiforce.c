@@ -7,8 +7,8 @@
 //
 // f_press follows the rule of MuJoCo's touch sensor. The state (z, v) lives in
 // plugin_state and is advanced in `advance` by an exponential integrator that
-// is exact for the linearised system with the force held over the step, with
-// adaptive sub-steps that bound the cubic term's linearisation remainder.
+// is exact for the linearised system with the force held over the step, in
+// adaptive sub-steps (step doubling) that resolve the cubic term.
 
 #include <errno.h>
 #include <math.h>
@@ -256,29 +256,33 @@ static void linear_step(const Params* p, double F, double h, double z,
   *v1 = -Q * a * e0 + (P - Q * half) * v;
 }
 
-// advance (z, v) over H seconds with the force F held
+// advance (z, v) over H seconds with the force F held: sub-steps of
+// linear_step with step-doubling error control and Richardson extrapolation
 static void integrate(const Params* p, double F, double H, double* z,
                       double* v) {
-  const double rtol = 1e-9, atol = 1e-15;  // on z [m]
-  const double hmin = H / 65536;
+  const double rtol = 1e-7, atol = 1e-15;  // on (z, v / omega) [m]
+  const double hmin = H / 1048576;
   double t = 0, h = H;
   while (H - t > 1e-12 * H) {
     if (h > H - t) {
       h = H - t;
     }
-    double z1, v1;
+    double z1, v1, zh, vh, z2, v2;
     linear_step(p, F, h, *z, *v, &z1, &v1);
-    double dz = z1 - *z;
-    double rem = p->kn * fabs(3 * (*z) * dz * dz + dz * dz * dz);
-    double err = rem / (p->ks + 3 * p->kn * z1 * z1);
-    if (err > rtol * fabs(z1) + atol && h > hmin) {
-      h *= 0.5;
+    linear_step(p, F, 0.5 * h, *z, *v, &zh, &vh);
+    linear_step(p, F, 0.5 * h, zh, vh, &z2, &v2);
+    double w = sqrt((p->ks + 3 * p->kn * z2 * z2) / p->ms);
+    double err = hypot(z2 - z1, (v2 - v1) / w) / 3;  // second-order method
+    double tol = rtol * hypot(z2, v2 / w) + atol;
+    double ratio = err > 0 ? tol / err : 1e30;
+    if (ratio < 1 && h > hmin) {
+      h *= fmax(0.2, 0.9 * cbrt(ratio));
       continue;
     }
-    *z = z1;
-    *v = v1;
+    *z = z2 + (z2 - z1) / 3;
+    *v = v2 + (v2 - v1) / 3;
     t += h;
-    h *= 2;
+    h *= fmin(4.0, 0.9 * cbrt(ratio));
   }
 }
 

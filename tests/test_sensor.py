@@ -1,0 +1,339 @@
+"""The khr3hv.flexiforce plugin against independent oracles."""
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import khr3hv  # noqa: F401  (registers the plugin)
+from khr3hv import sensor
+
+G = 9.81
+FF = sensor.OUTPUTS.index
+
+
+def block_spec(
+    *,
+    mass=1.4,
+    params=None,
+    site_size=(0.026, 0.021, 0.012),
+    site_pos=(0, 0, 0),
+    height=0.0101,
+    touch=True,
+):
+    """A 50 x 40 mm block on a plane with a FlexiForce (and a touch) sensor."""
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 1e-3
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    body = spec.worldbody.add_body(name="block", pos=[0, 0, height])
+    body.add_freejoint()
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.025, 0.02, 0.01], mass=mass)
+    body.add_site(
+        name="pad", type=mujoco.mjtGeom.mjGEOM_BOX, size=site_size, pos=site_pos
+    )
+    sensor.add_flexiforce(spec, name="ff", site="pad", params=params)
+    if touch:
+        spec.add_sensor(
+            name="touch",
+            type=mujoco.mjtSensor.mjSENS_TOUCH,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname="pad",
+        )
+    return spec
+
+
+def run(model, nstep, force=None):
+    """Step; return per-step sensordata and the plugin state after each step.
+
+    force(t) is a downward force [N] pushed on the block's centre.
+    """
+    data = mujoco.MjData(model)
+    out = np.empty((nstep, model.nsensordata))
+    state = np.empty((nstep, 2))
+    for k in range(nstep):
+        if force is not None:
+            data.xfrc_applied[1, 2] = -force(data.time)
+        mujoco.mj_step(model, data)
+        out[k] = data.sensordata
+        state[k] = data.plugin_state[:2]
+    return out, state
+
+
+# soft, underdamped: the sensor's dynamics are resolved by the 1 ms step
+SLOW = sensor.SensorParams(ms=0.05, bs=2.0, ks=2.0e4, kn=2.0e14)
+
+
+def test_fpress_equals_touch_exactly():
+    # the site covers half of the block, the block tips and bounces: contacts
+    # come and go, some inside and some outside the zone
+    spec = block_spec(site_size=(0.0125, 0.02, 0.012), site_pos=(0.0125, 0, 0))
+    spec.bodies[1].quat = [0.995, 0.07, 0.05, 0]
+    spec.bodies[1].pos = [0, 0, 0.05]
+    model = spec.compile()
+    out, _ = run(model, 1500, force=lambda t: 8 * (1 + np.sin(20 * t)))
+    f_press, touch = out[:, FF("f_press")], out[:, -1]
+    assert np.count_nonzero(touch) > 1000
+    assert 0 < np.count_nonzero(touch != touch.max()) and touch.max() > 5
+    np.testing.assert_array_equal(f_press, touch)
+
+
+@pytest.mark.parametrize("mass", [0.3, 1.4, 2.0])
+def test_steady_state_matches_static_equations(mass):
+    params = sensor.SensorParams()
+    model = block_spec(mass=mass).compile()
+    out, state = run(model, 1500)
+    last = out[-1]
+    force = mass * G
+    assert last[FF("f_press")] == pytest.approx(force, rel=1e-6)
+    # root of ks z + kn z^3 = m g, found here by Newton, independent of Cardano
+    z = force / params.ks
+    for _ in range(50):
+        z -= (params.ks * z + params.kn * z**3 - force) / (
+            params.ks + 3 * params.kn * z**2
+        )
+    assert last[FF("z")] == pytest.approx(z, rel=1e-6)
+    want = sensor.steady_state(params, force)
+    for name in sensor.OUTPUTS:
+        assert last[FF(name)] == pytest.approx(
+            float(want[name]), rel=1e-6, abs=1e-12
+        ), name
+    # eq. (2) and (3) written out once more by hand
+    L, H, W, Y = params.length, params.height, params.width, params.young
+    sigma = 96 / 5 * H * W * Y / L**4 * (z**2 - L * z)
+    r = params.r0 * (1 + params.pi * sigma)
+    assert last[FF("sigma")] == pytest.approx(sigma, rel=1e-6)
+    assert last[FF("R")] == pytest.approx(r, rel=1e-6)
+    assert last[FF("V_sensor")] == pytest.approx(params.current * r, rel=1e-6)
+    assert last[FF("V_out")] == pytest.approx(
+        params.supply * params.rm / (params.rm + r)
+    )
+    assert last[FF("saturated")] == 0
+
+
+def reference_z(params, forces, dt, z0=(0.0, 0.0)):
+    """Eq. (1) by scipy Radau, force held over each step as the plugin holds it."""
+    m, b, k, kn = params.ms, params.bs, params.ks, params.kn
+    x = np.array(z0, dtype=float)
+    zs = np.empty(len(forces))
+    for i, f in enumerate(forces):
+        sol = solve_ivp(
+            lambda t, y, f=f: [y[1], (f - b * y[1] - k * y[0] - kn * y[0] ** 3) / m],
+            (0, dt),
+            x,
+            method="Radau",
+            rtol=1e-8,
+            atol=[1e-14, 1e-9],
+            jac=lambda t, y: [[0, 1], [-(k + 3 * kn * y[0] ** 2) / m, -b / m]],
+        )
+        x = sol.y[:, -1]
+        zs[i] = x[0]
+    return zs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("params", [sensor.SensorParams(), SLOW], ids=["stiff", "slow"])
+@pytest.mark.parametrize(
+    "load",
+    [
+        lambda t: 20.0 * (t >= 0.04),
+        lambda t: 10.0 * (1 - np.cos(2 * np.pi * 8.0 * t)),
+    ],
+    ids=["step", "periodic"],
+)
+def test_transient_matches_scipy_radau(params, load):
+    spec = block_spec(params=params, touch=False)
+    model = spec.compile()
+    nstep = 120
+    out, state = run(model, nstep, force=load)
+    forces = out[:, FF("f_press")]
+    assert forces.max() > 15
+    z_ref = reference_z(params, forces, model.opt.timestep)
+    err = np.max(np.abs(state[:, 0] - z_ref))
+    assert err <= 1e-3 * np.max(np.abs(z_ref)), err
+    # compute() reports the state that advance() left
+    np.testing.assert_array_equal(out[1:, FF("z")], state[:-1, 0])
+
+
+def test_stiff_sensor_is_stable_far_above_the_step_rate():
+    params = sensor.SensorParams(ms=1e-6, bs=1.0, ks=1e9, kn=1e21)
+    assert params.natural_frequency * 1e-3 > 1e4
+    model = block_spec(params=params, touch=False).compile()
+    out, state = run(model, 400, force=lambda t: 15.0 * (t > 0.1))
+    assert np.all(np.isfinite(out))
+    z_end = sensor.deflection(params, out[-1, FF("f_press")])
+    assert state[-1, 0] == pytest.approx(float(z_end), rel=1e-8)
+
+
+def test_forward_is_idempotent_and_reset_clears_state():
+    model = block_spec().compile()
+    data = mujoco.MjData(model)
+    for _ in range(300):
+        mujoco.mj_step(model, data)
+    state = data.plugin_state.copy()
+    mujoco.mj_forward(model, data)
+    first = data.sensordata.copy()
+    mujoco.mj_forward(model, data)
+    np.testing.assert_array_equal(data.plugin_state, state)
+    np.testing.assert_array_equal(data.sensordata, first)
+    mujoco.mj_resetData(model, data)
+    np.testing.assert_array_equal(data.plugin_state, 0)
+
+
+def test_saturation_is_reported_and_R_held_at_floor():
+    params = sensor.SensorParams()
+    f_sat = sensor.saturation_force(params)
+    assert 25 < f_sat < 40
+    heavy = run(block_spec(mass=1.2 * f_sat / G).compile(), 600)[0][-1]
+    assert heavy[FF("saturated")] == 1
+    assert heavy[FF("R")] == params.rmin
+    assert heavy[FF("V_out")] == pytest.approx(
+        params.supply * params.rm / (params.rm + params.rmin)
+    )
+    light = run(block_spec(mass=0.9 * f_sat / G).compile(), 600)[0][-1]
+    assert light[FF("saturated")] == 0 and light[FF("R")] > params.rmin
+
+
+def test_inverting_circuit():
+    params = sensor.preset("a201-khr3hv-inverting")
+    out = run(block_spec(params=params).compile(), 600)[0][-1]
+    assert out[FF("V_out")] == pytest.approx(params.vt * params.rf / out[FF("R")])
+
+
+def test_plugin_defaults_equal_python_defaults():
+    spec = mujoco.MjSpec.from_string(block_spec().to_xml())
+    spec.plugins[0].config = {}
+    bare = run(spec.compile(), 500)[0]
+    full = run(block_spec().compile(), 500)[0]
+    np.testing.assert_array_equal(bare, full)
+
+
+def test_default_preset_readout_over_0_to_20_newton():
+    params = sensor.preset(sensor.DEFAULT_PRESET)
+    ss = sensor.steady_state(params, np.linspace(0, 20, 201))
+    assert np.all(np.diff(ss["V_out"]) > 0)
+    assert np.all(ss["R"] > params.rmin) and not ss["saturated"].any()
+
+
+def test_attach_with_prefix():
+    parent = mujoco.MjSpec()
+    parent.option.timestep = 1e-3
+    parent.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    parent.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    child = block_spec()
+    child.delete(child.geoms[0])  # the child's own floor
+    parent.attach(child, prefix="robot/", frame=parent.worldbody.add_frame())
+    model = parent.compile()
+    assert model.sensor("robot/ff").dim[0] == sensor.NOUT
+    single = run(block_spec().compile(), 600)[0]
+    attached = run(model, 600)[0]
+    np.testing.assert_allclose(attached, single, rtol=1e-12, atol=1e-15)
+
+
+def _batch_models(param_sets):
+    return [block_spec(params=p, touch=False).compile() for p in param_sets]
+
+
+def test_batch_identical_to_single_runs_with_per_simulation_params():
+    params = [
+        sensor.SensorParams(),
+        SLOW,
+        sensor.SensorParams(ks=3e7, pi=1e-6),
+        sensor.SensorParams(circuit="inverting", rf=2e4),
+    ]
+    models = _batch_models(params)
+    nstep = 300
+    batch = mujoco.batch.Batch(models[0], nsim=len(models), nthread=2)
+    batch.set_models(models)
+    sensordata = batch.bind("sensordata")
+    got = np.empty((nstep, len(models), models[0].nsensordata))
+    for k in range(nstep):
+        batch.step()
+        got[k] = sensordata
+    for i, m in enumerate(models):
+        want = run(m, nstep)[0]
+        np.testing.assert_array_equal(got[:, i], want, err_msg=f"simulation {i}")
+    # the parameters did make a difference
+    assert not np.array_equal(got[-1, 0], got[-1, 2])
+
+
+def test_batch_many_threads_same_model():
+    model = block_spec(touch=False).compile()
+    batch = mujoco.batch.Batch(model, nsim=8, nthread=4)
+    bound = batch.bind("sensordata")  # derived fields fill on the next call
+    batch.step(nstep=200)
+    sd = bound.copy()
+    assert np.all(sd == sd[0])
+    want = run(model, 200)[0][-1]
+    np.testing.assert_array_equal(sd[0], want)
+
+
+BAD = [
+    ("ks", "-1", "(0, inf)"),
+    ("ms", "0", "(0, inf)"),
+    ("bs", "-0.1", "[0, inf)"),
+    ("young", "abc", "not a number"),
+    ("pi", "nan", "[0, inf)"),
+    ("r0", "inf", "(0, inf)"),
+    ("length", "1e-3x", "not a number"),
+    ("circuit", "bridge", "'divider', 'inverting'"),
+    ("rf", "1e4", "belongs to circuit 'inverting'"),
+    ("rmin", "2e6", "(0, r0)"),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "message"), BAD)
+def test_bad_config_fails_compilation_naming_the_key(key, value, message):
+    spec = block_spec()
+    config = dict(spec.plugins[0].config)
+    config[key] = value
+    spec.plugins[0].config = config
+    with pytest.raises(ValueError, match=f"'{key}'") as err:
+        spec.compile()
+    assert message in str(err.value)
+
+
+def test_unknown_key_fails_compilation():
+    xml = (
+        block_spec()
+        .to_xml()
+        .replace(
+            '<config key="ms"', '<config key="stiffness" value="1"/>\n<config key="ms"'
+        )
+    )
+    with pytest.raises(ValueError, match="stiffness"):
+        mujoco.MjModel.from_xml_string(xml)
+
+
+@pytest.mark.parametrize("target", ['objtype="body" objname="block"', ""])
+def test_sensor_not_on_a_site_fails(target):
+    xml = block_spec().to_xml().replace('objtype="site" objname="pad"', target)
+    with pytest.raises(ValueError, match="must be attached to a site"):
+        mujoco.MjModel.from_xml_string(xml)
+
+
+def test_missing_site_fails():
+    xml = (
+        block_spec()
+        .to_xml()
+        .replace('objname="pad" instance', 'objname="nope" instance')
+    )
+    with pytest.raises(ValueError, match="nope"):
+        mujoco.MjModel.from_xml_string(xml)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("ks", -1.0), ("ms", 0.0), ("kn", float("nan")), ("circuit", "x"), ("rm", "5")],
+)
+def test_python_params_validate(field, value):
+    with pytest.raises(ValueError, match=field):
+        sensor.SensorParams(**{field: value})
+
+
+def test_python_params_replace_rejects_unknown_field():
+    with pytest.raises(ValueError, match="unknown sensor field"):
+        sensor.SensorParams().replace(stiffness=1.0)
+    with pytest.raises(ValueError, match="unknown sensor preset"):
+        sensor.preset("a999")
