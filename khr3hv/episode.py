@@ -23,11 +23,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from khr3hv import controllers, robot, scene, terrains
@@ -67,6 +68,22 @@ class EpisodeConfig:
     vary_terrain_seed: bool = True
     perturb_xy: float = 0.002
     perturb_yaw: float = 0.02
+
+
+@dataclass
+class Tick:
+    """What on_tick sees at control tick k (time t [s]): the batch (bind() its
+    fields for poses), per-foot f_press [N] and V_out [V] (nsim, 2), the ADC
+    counts (nsim, 2), the controller's state() and which sims still step."""
+
+    k: int
+    t: float
+    batch: Any
+    f_press: np.ndarray
+    v_out: np.ndarray
+    adc_counts: np.ndarray
+    controller: dict
+    alive: np.ndarray
 
 
 @dataclass
@@ -121,14 +138,32 @@ def _sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
     return [adr[:per], adr[per:]]
 
 
+_UNSTABLE = tuple(
+    int(w)
+    for w in (
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQACC,
+    )
+)
+
+
 def run(
     config: EpisodeConfig | None = None,
     seeds: Sequence[int] = (0,),
     *,
     trace: bool = False,
     nthread: int = 0,
+    on_tick: Callable[[Tick], None] | None = None,
 ) -> EpisodeResult:
-    """Run len(seeds) episodes in one Batch; deterministic for given seeds."""
+    """Run len(seeds) episodes in one Batch; deterministic for given seeds.
+
+    on_tick, if given, is called at every control tick, before the physics
+    steps, with a Tick (live views: copy what you keep). A simulation that
+    raises or warns of an unstable state (NaN/huge qpos, qvel, qacc) is marked
+    `diverged`, is no longer stepped, and keeps its metrics up to then; one that
+    warns otherwise (e.g. contact buffer full) is marked `warned`.
+    """
     config = config or EpisodeConfig()
     seeds = [int(s) for s in seeds]
     nsim = len(seeds)
@@ -182,12 +217,16 @@ def run(
     m = _Metrics(nsim, v_ref, period)
     x_start = xpos[:, torso, 0].copy()
     tr = {} if trace else None
+    alive = np.ones(nsim, bool)
+    diverged = np.zeros(nsim, bool)
     for k in range(nticks):
         t = k * period
         f, v = read()
         counts, volts = mcu.read(v)
         ctrl[:] = ctl.step(volts, t)
-        m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8])
+        m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8], alive)
+        if on_tick is not None:
+            on_tick(Tick(k, t, batch, f, v, counts, ctl.state(), alive))
         if tr is not None:
             st = ctl.state()
             row = {
@@ -204,8 +243,20 @@ def run(
             }
             for n, a in row.items():
                 tr.setdefault(n, []).append(a)
-        batch.step(nstep=nstep)
+        if not alive.any():
+            break
+        ids = None if alive.all() else np.flatnonzero(alive)
+        try:
+            batch.step(ids=ids, nstep=nstep)
+        except mujoco.batch.SimulationError as e:
+            diverged[e.ids] = True
+        diverged |= (batch.warning[:, _UNSTABLE, 1] > 0).any(1)
+        if diverged.any():
+            m.freeze(diverged & alive)
+        alive &= ~diverged
     metrics = m.finish(x_start, xpos[:, torso, 0])
+    metrics["diverged"] = diverged
+    metrics["warned"] = (batch.warning[:, :, 1] > 0).any(1) & ~diverged
     if tr is not None:
         tr = {n: np.stack(a) for n, a in tr.items()}
     return EpisodeResult(
@@ -234,9 +285,17 @@ class _Metrics:
         self.delays: list[list[float]] = [[] for _ in range(nsim)]
         self.peak = np.zeros((nsim, 2))
         self.was_contact = np.ones((nsim, 2), bool)
+        self.x_last = np.zeros(nsim)
+        self.x_frozen = np.full(nsim, np.nan)
 
-    def update(self, k, t, f, v, foot_z, torso_pos, torso_zz):
-        live = ~self.fell
+    def freeze(self, ids):
+        """Keep these simulations' progress as of the last good tick (a
+        diverged simulation may have been reset by MuJoCo)."""
+        self.x_frozen = np.where(ids, self.x_last, self.x_frozen)
+
+    def update(self, k, t, f, v, foot_z, torso_pos, torso_zz, alive):
+        live = ~self.fell & alive
+        self.x_last = np.where(alive, torso_pos[:, 0], self.x_last)
         fall = live & (
             (torso_pos[:, 2] < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT)
             | (np.clip(torso_zz, -1, 1) < math.cos(FALL_TILT))
@@ -272,6 +331,7 @@ class _Metrics:
         self.was_contact = contact
 
     def finish(self, x_start, x_end) -> dict[str, np.ndarray]:
+        x_end = np.where(np.isnan(self.x_frozen), x_end, self.x_frozen)
         x = np.where(self.fell, self.x_fall, x_end)
 
         def mean(a):
