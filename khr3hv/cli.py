@@ -9,7 +9,7 @@ import importlib
 import sys
 
 # modules that provide subcommands
-COMMANDS: tuple[str, ...] = ()
+COMMANDS: tuple[str, ...] = ("khr3hv.sweep",)
 
 
 def build_parser() -> argparse.ArgumentParser:
