@@ -9,7 +9,7 @@ import importlib
 import sys
 
 # modules that provide subcommands
-COMMANDS: tuple[str, ...] = ("khr3hv.sweep",)
+COMMANDS: tuple[str, ...] = ("khr3hv.sweep", "khr3hv.view_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,80 @@
+"""`khr3hv view --env walk`: dm_control's interactive viewer on a khr3hv.envs
+environment, driven by a controller (default `table2`) or random actions."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
+POLICIES = ("table2", "open-loop", "random")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "view",
+        help="open dm_control's viewer on an environment (needs a display)",
+        description=__doc__,
+    )
+    p.add_argument("--env", required=True, choices=ENV_NAMES, help="environment")
+    p.add_argument(
+        "--terrain", default="non-smooth-soft", help="preset name or .toml path"
+    )
+    p.add_argument("--seed", type=int, default=0, help="first episode's seed")
+    p.add_argument(
+        "--policy", default="table2", choices=POLICIES, help="who acts (table2)"
+    )
+    p.add_argument(
+        "--time-limit", type=float, default=10.0, help="episode length [s] (10)"
+    )
+    p.set_defaults(func=handler)
+
+
+def display_problem(environ=None, platform: str | None = None) -> str | None:
+    """Why no window can open here, or None if one may."""
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    gl = environ.get("MUJOCO_GL", "")
+    if gl and gl.lower() != "glfw":
+        return (
+            f"MUJOCO_GL={gl} selects off-screen rendering; the viewer needs a "
+            "window: unset MUJOCO_GL or set MUJOCO_GL=glfw"
+        )
+    if platform.startswith("linux") and not (
+        environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY")
+    ):
+        return (
+            "no display: DISPLAY and WAYLAND_DISPLAY are unset, so the viewer "
+            "cannot open a window (run it on a desktop, through ssh -X, or "
+            "under Xvfb)"
+        )
+    return None
+
+
+def handler(args: argparse.Namespace) -> int:
+    problem = display_problem()
+    if problem:
+        print(f"khr3hv view: {problem}", file=sys.stderr)
+        return 2
+    from khr3hv import envs
+
+    try:
+        env = envs.load(
+            args.env, terrain=args.terrain, seed=args.seed, time_limit=args.time_limit
+        )
+    except ValueError as e:
+        print(f"khr3hv view: {e}", file=sys.stderr)
+        return 2
+    if args.policy == "random":
+        policy = envs.RandomPolicy(env, seed=args.seed)
+    else:
+        policy = envs.ControllerPolicy(env, args.policy)
+    from dm_control import viewer
+
+    try:
+        viewer.launch(env, policy=policy)
+    except RuntimeError as e:
+        print(f"khr3hv view: the viewer could not open a window: {e}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,73 @@
+"""`khr3hv view`: argument parsing and the failure paths without a display."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from khr3hv import cli, view_cmd
+
+
+def test_display_problem():
+    assert "no display" in view_cmd.display_problem({}, "linux")
+    assert view_cmd.display_problem({"DISPLAY": ":0"}, "linux") is None
+    assert view_cmd.display_problem({"WAYLAND_DISPLAY": "w"}, "linux") is None
+    assert view_cmd.display_problem({}, "darwin") is None
+    msg = view_cmd.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "egl"}, "linux")
+    assert "MUJOCO_GL=egl" in msg
+    assert (
+        view_cmd.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "glfw"}, "linux")
+        is None
+    )
+
+
+def test_no_display_fails_clearly(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    assert cli.main(["view", "--env", "walk"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("khr3hv view: no display")
+
+
+def test_env_and_policy_choices(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["view", "--env", "run"])
+    assert "invalid choice" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["view"])
+
+
+def test_bad_terrain(monkeypatch, capsys):
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    assert cli.main(["view", "--env", "walk", "--terrain", "lava"]) == 2
+    assert "terrain" in capsys.readouterr().err
+
+
+def test_unreachable_display_fails_clearly():
+    # a display that names no X server: the viewer's window cannot open
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "WAYLAND_DISPLAY")
+    }
+    env["DISPLAY"] = ":97"
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "khr3hv.cli",
+            "view",
+            "--env",
+            "walk",
+            "--time-limit",
+            "0.1",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 1, p.stderr
+    assert "khr3hv view: the viewer could not open a window" in p.stderr
