@@ -1,0 +1,353 @@
+"""Sweeps: spec expansion and validation, batch = single runs, resume after
+SIGKILL, diverged simulations isolated, Ray backend, summary and plots."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from khr3hv import episode, sweep
+
+SPEC = """
+episodes_per_point = 2
+seed = 5
+chunk_size = 3
+[base]
+duration = 0.5
+terrain = "non-smooth-soft"
+[grid]
+terrain.stiffness = [5e3, 1e5]
+controller.v_ref = [0.7, 0.8]
+"""
+
+
+def plan(text: str, tmp_path=None):
+    import tomllib
+
+    return sweep.plan(tomllib.loads(textwrap.dedent(text)), base_dir=tmp_path or ".")
+
+
+def write(tmp_path, text, name="spec.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def same_table(a, b) -> bool:
+    """Equal schema and values, NaN equal to NaN (Table.equals says no)."""
+    if a.schema != b.schema or a.num_rows != b.num_rows:
+        return False
+    for c in a.column_names:
+        x, y = a[c].to_pylist(), b[c].to_pylist()
+        for u, v in zip(x, y, strict=True):
+            nan = isinstance(u, float) and math.isnan(u)
+            if not (u == v or (nan and isinstance(v, float) and math.isnan(v))):
+                return False
+    return True
+
+
+def test_grid_expansion():
+    p = plan(SPEC)
+    assert p.params == ["terrain.stiffness", "controller.v_ref"]
+    # product in spec order, last field fastest
+    assert p.points == [
+        {"terrain.stiffness": 5e3, "controller.v_ref": 0.7},
+        {"terrain.stiffness": 5e3, "controller.v_ref": 0.8},
+        {"terrain.stiffness": 1e5, "controller.v_ref": 0.7},
+        {"terrain.stiffness": 1e5, "controller.v_ref": 0.8},
+    ]
+    assert len(p.episodes) == 8 and p.nchunks == 3
+    # every (point, episode) once; common seeds seed + j at every point
+    assert sorted((e.point, e.index) for e in p.episodes) == [
+        (i, j) for i in range(4) for j in range(2)
+    ]
+    assert {(e.index, e.seed) for e in p.episodes} == {(0, 5), (1, 6)}
+    for e in p.episodes:
+        pt = p.points[e.point]
+        assert e.config.terrain.stiffness == pt["terrain.stiffness"]
+        assert e.config.controller_config.v_ref == pt["controller.v_ref"]
+        assert e.config.terrain.kind == "rough" and e.config.duration == 0.5
+    # episodes that can share a Batch (same controller config) are adjacent
+    keys = [e.key for e in p.episodes]
+    assert len({k for k in keys}) == 2 and keys == sorted(keys, key=keys.index)
+    assert [e.config.controller_config.v_ref for e in p.episodes[:4]] == [0.7] * 4
+
+
+def test_random_and_combined_expansion():
+    text = """
+    episodes_per_point = 1
+    [grid]
+    sensor.circuit = ["divider", "inverting"]
+    [random]
+    n = 5
+    seed = 3
+    terrain.stiffness = { min = 1e3, max = 1e5, log = true }
+    adc.bits = { min = 8, max = 12, int = true }
+    terrain.preset = { choices = ["smooth-soft", "smooth-hard"] }
+    """
+    p = plan(text)
+    assert len(p.points) == 10
+    assert p.params == [
+        "sensor.circuit",
+        "terrain.stiffness",
+        "terrain.preset",  # TOML groups dotted keys by their first part
+        "adc.bits",
+    ]
+    draws = [{k: v for k, v in pt.items() if k != "sensor.circuit"} for pt in p.points]
+    assert draws[:5] == draws[5:]  # each grid point crossed with the same draws
+    for pt, e in zip(p.points, sorted(p.episodes, key=lambda e: e.point), strict=True):
+        assert 1e3 <= pt["terrain.stiffness"] <= 1e5
+        assert pt["adc.bits"] in range(8, 13) and isinstance(pt["adc.bits"], int)
+        assert e.config.sensor.circuit == pt["sensor.circuit"]
+        assert e.config.adc.bits == pt["adc.bits"]
+    assert plan(text).points == p.points  # deterministic
+    assert plan(text.replace("seed = 3", "seed = 4")).points != p.points
+
+
+def test_hash_ignores_formatting_not_values():
+    a = plan(SPEC)
+    b = plan("# comment\n" + SPEC.replace("duration = 0.5", "duration   =   0.5"))
+    c = plan(SPEC.replace("0.8]", "0.85]"))
+    assert a.sha256 == b.sha256 != c.sha256
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ("episodes_per_point = 0", "episodes_per_point"),
+        ("bogus = 1", "bogus"),
+        ("[grid]\nterrain.stifness = [1e4]", "terrain.stifness"),
+        ("[grid]\nterrain.stiffness = [1e9]", "stiffness"),
+        ("[grid]\nterrain.stiffness = 5", "terrain.stiffness"),
+        ("[grid]\ncontroller.v_ref = [7.0]", "v_ref"),
+        ("[grid]\nsensor.pi = [-1.0]", "pi"),
+        ("[grid]\nadc.noise = [-1.0]", "noise"),
+        ("[grid]\nduration = [0.0]", "duration"),
+        ("[base.controller]\nname = 'nope'", "controller.name"),
+        ("[base.controller]\nv_rf = 0.7", "v_rf"),
+        ("[random]\nn = 2\ncontroller.v_ref = {min = 0.9, max = 0.6}", "v_ref"),
+        ("[random]\ncontroller.v_ref = {min = 0.6, max = 0.9}", "random.n"),
+        ("[base.terrain]\nfile = 'missing.toml'", "base.terrain.file"),
+    ],
+)
+def test_bad_spec_names_field(change, field):
+    text = "episodes_per_point = 1\n" + change
+    if change.startswith("episodes_per_point"):
+        text = change
+    with pytest.raises(sweep.SpecError, match=field.replace(".", r"\.")):
+        plan(text)
+
+
+def test_bad_spec_cli(tmp_path, capsys):
+    from khr3hv import cli
+
+    spec = write(tmp_path, "[grid]\nterrain.stiffness = [1e9]\n")
+    rc = cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "stiffness" in err and "1e6" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_terrain_file_relative_to_spec(tmp_path):
+    write(tmp_path, 'preset = "smooth-soft"\ndamping = 321.0\n', "ground.toml")
+    p = plan("[base.terrain]\nfile = 'ground.toml'\n", tmp_path)
+    assert p.episodes[0].config.terrain.damping == 321.0
+    (tmp_path / "ground.toml").write_text('preset = "smooth-soft"\ndamping = 1.0\n')
+    assert plan("[base.terrain]\nfile = 'ground.toml'\n", tmp_path).sha256 != p.sha256
+
+
+def test_batch_equals_single_runs():
+    # per-simulation models (rough grounds differ in stiffness and seed) and
+    # two controller configs in one chunk
+    p = plan(
+        SPEC.replace("chunk_size = 3", "chunk_size = 8").replace(
+            "duration = 0.5", "duration = 0.6"
+        )
+    )
+    cols = sweep.run_chunk(p.chunk(0), threads=2)
+    for n, e in enumerate(p.chunk(0)):
+        one = episode.run(e.config, [e.seed], nthread=1).per_episode()[0]
+        assert (cols["point_id"][n], cols["episode"][n]) == (e.point, e.index)
+        for m, _ in sweep.METRICS:
+            a, b = cols[m][n], one[m]
+            assert a == b or (math.isnan(a) and math.isnan(b)), (m, n)
+    # different stiffness and seeds give different episodes (v_ref acts only
+    # from the first step on)
+    assert len(set(cols["peak_force_l_n"][:4])) == 4
+
+
+def test_diverging_simulation_isolated():
+    p = plan(SPEC.replace("chunk_size = 3", "chunk_size = 4"))
+    chunk = p.chunk(0)
+    clean = sweep.run_chunk(chunk, threads=2)
+
+    def blow_up(tick):  # NaN velocities in simulation 1 only
+        if tick.k == 10:
+            tick.batch.bind("qvel")[1, :] = np.nan
+
+    cols = sweep.run_chunk(chunk, threads=2, on_tick=blow_up)
+    assert cols["diverged"] == [False, True, False, False]
+    assert not clean["diverged"][1]
+    for n in (0, 2, 3):
+        for m, _ in sweep.METRICS:
+            a, b = cols[m][n], clean[m][n]
+            assert a == b or (math.isnan(a) and math.isnan(b)), (m, n)
+    # its progress is frozen at the last good tick, not NaN
+    assert math.isfinite(cols["distance_m"][1])
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    spec = write(d, SPEC)
+    res = sweep.run_sweep(
+        sweep.load_spec(spec),
+        d / "out",
+        spec_text=spec.read_text(),
+        threads=2,
+        progress=False,
+    )
+    return spec, d / "out", res
+
+
+def test_outputs(finished):
+    spec, out, res = finished
+    t = pq.read_table(out / sweep.EPISODES_FILE)
+    assert t.num_rows == 8
+    assert t.column_names[:5] == [
+        "point_id",
+        "episode",
+        "seed",
+        "terrain.stiffness",
+        "controller.v_ref",
+    ]
+    assert t.schema.field("terrain.stiffness").type == "double"
+    d = t.to_pydict()
+    assert d["point_id"] == [0, 0, 1, 1, 2, 2, 3, 3]
+    assert d["seed"] == [5, 6] * 4
+    assert d["terrain.stiffness"] == [5e3] * 4 + [1e5] * 4
+    s = pq.read_table(out / "summary.parquet").to_pydict()
+    assert s["point_id"] == [0, 1, 2, 3] and s["episodes"] == [2] * 4
+    assert s["success_rate"] == [1.0] * 4
+    np.testing.assert_allclose(s["distance_mean_m"][0], np.mean(d["distance_m"][:2]))
+    np.testing.assert_allclose(s["speed_mean_mps"][0], s["distance_mean_m"][0] / 0.5)
+    csv = (out / "summary.csv").read_text().splitlines()
+    assert len(csv) == 5 and csv[0].startswith('"point_id","terrain.stiffness"')
+    text = sweep.format_summary(res["summary"])
+    assert "terrain.stiffness" in text and len(text.splitlines()) == 5
+
+
+def test_rerun_finished_is_noop_and_changed_spec_refused(finished, tmp_path, capsys):
+    from khr3hv import cli
+
+    spec, out, _ = finished
+    before = {f: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()}
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
+    assert {f: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()} == before
+    other = write(tmp_path, SPEC.replace("0.8]", "0.9]"))
+    assert cli.main(["sweep", str(other), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "different spec" in err and "new --out" in err
+    # a directory with someone else's files is not written into
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "mine")]) == 2
+    assert "not a sweep directory" in capsys.readouterr().err
+    assert os.listdir(tmp_path / "mine") == ["notes.txt"]
+
+
+def test_resume_after_sigkill(finished, tmp_path):
+    spec, ref_out, _ = finished
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "khr3hv.cli",
+        "sweep",
+        str(spec),
+        "--out",
+        str(out),
+        "--threads",
+        "1",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not list((out / "chunks").glob("chunk-*.parquet")):
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = sorted((out / "chunks").glob("chunk-*.parquet"))
+    assert 1 <= len(done) < 3, "killed too late to test resume"
+    kept = {f.name: f.read_bytes() for f in done}
+    stamps = {f.name: f.stat().st_mtime_ns for f in done}
+    assert not (out / sweep.EPISODES_FILE).exists()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    # finished chunks were neither redone nor lost
+    for name, data in kept.items():
+        assert (out / "chunks" / name).read_bytes() == data
+        assert (out / "chunks" / name).stat().st_mtime_ns == stamps[name]
+    a = pq.read_table(out / sweep.EPISODES_FILE)
+    b = pq.read_table(ref_out / sweep.EPISODES_FILE)
+    keys = list(zip(a["point_id"].to_pylist(), a["episode"].to_pylist(), strict=True))
+    assert len(keys) == len(set(keys)) == 8
+    assert same_table(a, b)
+    assert not list((out / "chunks").glob(".*tmp"))
+
+
+def test_progress_lines():
+    import io
+
+    s = io.StringIO()
+    bar = sweep.Progress(10, done=2, stream=s, every=0)
+    bar.t0 -= 2.0  # 4 episodes in 2 s: 2 ep/s, 4 left: 2 s
+    bar.update(4)
+    line = s.getvalue().strip()
+    assert line.endswith("6/10 episodes 2.00 ep/s, 0:00:02 left"), line
+    assert "\r" not in s.getvalue()
+
+
+def test_sweep_plot(finished, capsys):
+    from khr3hv import cli
+
+    _, out, _ = finished
+    assert cli.main(["sweep-plot", str(out)]) == 0
+    for m in ("success_rate", "speed_mean_mps"):
+        f = out / "plots" / f"{m}.png"
+        assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cli.main(["sweep-plot", str(out), "--metrics", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+@pytest.mark.slow  # ~20 s, mostly starting Ray
+def test_ray_backend_same_table(finished, tmp_path):
+    ray = pytest.importorskip("ray")
+    spec, ref_out, _ = finished
+    ray.init(
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        _node_ip_address="127.0.0.1",
+    )
+    try:
+        res = sweep.run_sweep(
+            sweep.load_spec(spec),
+            tmp_path / "out",
+            spec_text=spec.read_text(),
+            threads=1,
+            backend="ray",
+            progress=False,
+        )
+    finally:
+        ray.shutdown()
+    assert same_table(res["episodes"], pq.read_table(ref_out / sweep.EPISODES_FILE))
+    assert same_table(res["summary"], pq.read_table(ref_out / "summary.parquet"))
