@@ -245,3 +245,19 @@ def test_fall_terminates_with_penalty():
     assert rewards[-1] < -4.0  # the penalty lands on the fall tick
     assert ts.step_type == dm_env.StepType.LAST
     assert e.step(act).first()
+
+
+def test_example_script_runs():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "scripts" / "env_example.py"
+    p = subprocess.run(
+        [sys.executable, str(script), "--episodes", "1", "--time-limit", "0.2"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "random   mean return" in p.stdout and "table2   mean return" in p.stdout
