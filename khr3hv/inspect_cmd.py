@@ -1,0 +1,166 @@
+"""`khr3hv inspect RECORDING.rrd`: rebuild a run's summary from the logged
+data alone (Rerun's own reader, a loopback-only server) and redraw plots."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SIDES = ("left", "right")
+
+
+class InspectError(ValueError):
+    pass
+
+
+def read_frame(path: str | Path):
+    """The recording as a pandas DataFrame indexed by sim_time (one row per
+    logged time; static data in every row)."""
+    import rerun.server
+
+    path = Path(path)
+    if not path.is_file():
+        raise InspectError(f"recording {str(path)!r} does not exist")
+    # loopback only: the server's default host is 0.0.0.0
+    srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(path)]})
+    try:
+        client = srv.client()
+        ds = client.get_dataset("runs")
+        return ds.reader(index="sim_time").to_pandas()
+    finally:
+        srv.shutdown()
+
+
+def _col(df, entity: str, comp: str = "Scalars:scalars"):
+    name = f"/{entity}:{comp}"
+    if name not in df.columns:
+        raise InspectError(f"recording has no {entity!r} ({name}): not a khr3hv run?")
+    return df[name]
+
+
+def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
+    """Per-tick arrays (as recording.Recorder.arrays names them), and the
+    scenario, from a recording's frame."""
+    sc_col = _col(df, "scenario", "TextDocument:text")
+    scenario = json.loads(next(v for v in sc_col if v is not None)[0])
+    period = float(scenario["adc"]["period"])
+    # ticks: rows where the per-tick series are present
+    ref = _col(df, "torso/pos")
+    rows = ref.notna().to_numpy()
+    tick = df[rows]
+    ns = tick["sim_time"].to_numpy().astype("timedelta64[ns]").astype(np.int64)
+    k = np.rint(ns * 1e-9 / period).astype(np.int64)
+    order = np.argsort(k)
+    tick, k = tick.iloc[order], k[order]
+
+    def stack(entity, rows_df=tick):
+        return np.array([np.asarray(v, np.float64) for v in _col(rows_df, entity)])
+
+    a: dict[str, np.ndarray] = {"k": k, "time": k * period}
+    for q in ("f_press", "z", "V_out", "adc", "foot_z"):
+        a[q] = np.stack([stack(f"feet/{s}/{q}")[:, 0] for s in SIDES], 1)
+    a["foot_x"] = np.stack([stack(f"legs/x/{s}")[:, 0] for s in SIDES], 1)
+    a["torso_pos"] = stack("torso/pos")
+    a["torso_zaxis"] = stack("torso/zaxis")
+    for q in ("phase", "stance", "steps"):
+        a[q] = stack(f"controller/{q}")[:, 0]
+    fin = _col(df, "episode/final_torso_pos").dropna()
+    a["final_torso_pos"] = np.asarray(fin.iloc[-1], np.float64) if len(fin) else None
+    vcol = "/feet/v_ref:Scalars:scalars"
+    v = df[vcol].dropna() if vcol in df.columns else []
+    scenario["_v_ref"] = float(v.iloc[0][0]) if len(v) else math.nan
+    return a, scenario
+
+
+def metrics(a: dict[str, np.ndarray], *, v_ref: float, period: float) -> dict:
+    """episode's ground-truth metrics recomputed from the logged arrays."""
+    from khr3hv.episode import _Metrics
+
+    m = _Metrics(1, v_ref, period)
+    alive = np.ones(1, bool)
+    for i, k in enumerate(a["k"]):
+        m.update(
+            int(k),
+            k * period,
+            a["f_press"][i][None],
+            a["V_out"][i][None],
+            a["foot_z"][i][None],
+            a["torso_pos"][i][None],
+            a["torso_zaxis"][i, 2:3],
+            alive,
+        )
+    x_start = a["torso_pos"][:1, 0]
+    fin = a["final_torso_pos"]
+    x_end = fin[:1] if fin is not None else a["torso_pos"][-1:, 0]
+    out = {k: v[0] for k, v in m.finish(x_start, x_end).items()}
+    out["touchdowns_s"] = [float(t) for t in m.touchdowns[0]]
+    return out
+
+
+def summarize(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict]:
+    """(summary like summary.json's metric fields, arrays, scenario)."""
+    from khr3hv.scenario import summary_from_metrics
+
+    df = read_frame(path)
+    a, scenario = arrays(df)
+    period = float(scenario["adc"]["period"])
+    m = metrics(a, v_ref=scenario.pop("_v_ref"), period=period)
+    s = {"scenario": scenario, **summary_from_metrics(m)}
+    s["ticks"] = len(a["k"])
+    s["step_durations_s"] = [float(x) for x in np.diff(m["touchdowns_s"])]
+    return s, a, scenario
+
+
+def handle(args: argparse.Namespace) -> int:
+    from khr3hv.scenario import format_table
+
+    try:
+        if args.plots:
+            pdir = Path(args.plots)
+            from khr3hv.plots import FILES
+
+            clash = [f for f in FILES if (pdir / f).exists()]
+            if clash and not args.force:
+                raise InspectError(
+                    f"--plots {str(pdir)!r} already holds {', '.join(clash)}: "
+                    "pass another directory or --force"
+                )
+        s, a, scenario = summarize(args.recording)
+    except InspectError as e:
+        print(f"khr3hv inspect: error: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        print(f"{args.recording}: {scenario.get('name', '?')}, {s['ticks']} ticks")
+        print(format_table(s))
+        d = s["step_durations_s"]
+        if d:
+            print("  step durations    ", " ".join(f"{x:.3g}" for x in d), "s")
+    if args.plots:
+        from khr3hv.plots import plot_run
+
+        pdir.mkdir(parents=True, exist_ok=True)
+        v_ref = float(scenario.get("controller", {}).get("v_ref", math.nan))
+        for p in plot_run(a, pdir, v_ref=v_ref, title=scenario.get("name", "")):
+            print(f"  wrote {p}")
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "inspect",
+        help="rebuild a run's summary from its recording.rrd",
+        description="Read a khr3hv recording with Rerun's reader and recompute "
+        "steps, step durations, transit delays and the fall from the logged data.",
+    )
+    p.add_argument("recording", help="recording.rrd written by `khr3hv run`")
+    p.add_argument("--plots", metavar="DIR", help="redraw the plots into DIR")
+    p.add_argument("--force", action="store_true", help="overwrite plots in DIR")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=handle)

@@ -1,0 +1,574 @@
+"""`khr3hv run`: one episode of a scenario, logged to Rerun, with a summary
+and plots.
+
+A scenario is the default one (smooth-hard, table2, 10 s, seed 0), changed by
+a TOML file and then by command-line options (docs/cli.md has the schema):
+
+    name = "my-run"                   # optional output name
+    terrain = "smooth-soft"           # preset or .toml path, or a table:
+    [terrain]  preset = "smooth-soft", stiffness = 8000   (or kind = ...)
+    [sensor]   preset = "a201-khr3hv", pads = "single"
+    [controller] name = "table2", v_ref = 0.75, ...       (config fields)
+    [adc]      bits, full_scale, period, noise
+    [run]      duration, seed, perturb_xy, perturb_yaw, vary_terrain_seed
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+RUN_FIELDS = {
+    "duration": (float, "in (0, 3600] s"),
+    "seed": (int, "an integer >= 0"),
+    "perturb_xy": (float, "in [0, 0.05] m"),
+    "perturb_yaw": (float, "in [0, 0.5] rad"),
+    "vary_terrain_seed": (bool, "true or false"),
+}
+SECTIONS = ("name", "terrain", "sensor", "controller", "adc", "run")
+DEFAULTS = {
+    "terrain": "smooth-hard",
+    "controller": "table2",
+    "duration": 10.0,
+    "seed": 0,
+}
+
+
+class ScenarioError(ValueError):
+    """A bad option or scenario field; the message names it."""
+
+
+@dataclasses.dataclass
+class Scenario:
+    """A resolved scenario: episode config, seed, name and its description."""
+
+    config: Any  # episode.EpisodeConfig
+    seed: int
+    name: str
+    resolved: dict
+
+
+def _check_run(key: str, value: Any, where: str) -> Any:
+    kind, allowed = RUN_FIELDS[key]
+    bad = ScenarioError(f"{where}{key} = {value!r}: must be {allowed}")
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise bad
+    if kind is int:
+        if not isinstance(value, int) or value < 0:
+            raise bad
+        return int(value)
+    v = float(value)
+    lim = {"duration": (0, 3600), "perturb_xy": (0, 0.05), "perturb_yaw": (0, 0.5)}
+    lo, hi = lim[key]
+    ok = math.isfinite(v) and (lo < v <= hi if key == "duration" else lo <= v <= hi)
+    if not ok:
+        raise bad
+    return v
+
+
+def _table(d: Any, section: str, where: str) -> dict:
+    if not isinstance(d, dict):
+        raise ScenarioError(f"{where}[{section}] must be a table, got {d!r}")
+    return dict(d)
+
+
+def _unknown(d: dict, allowed, section: str, where: str) -> None:
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        raise ScenarioError(
+            f"{where}[{section}] unknown field {extra[0]!r}; allowed: "
+            f"{', '.join(sorted(allowed))}"
+        )
+
+
+def load_toml(path: str | Path) -> dict:
+    """The raw tables of a scenario TOML file (checked for unknown sections)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path.name}: malformed TOML: {e}") from None
+    extra = sorted(set(d) - set(SECTIONS))
+    if extra:
+        raise ScenarioError(
+            f"{path.name}: unknown field {extra[0]!r}; allowed: {', '.join(SECTIONS)}"
+        )
+    d["_dir"] = str(path.parent)
+    d["_file"] = path.name
+    return d
+
+
+def _terrain(spec: Any, base_dir: str, where: str):
+    """(label, Terrain) from a preset name, a .toml path or a table."""
+    from khr3hv import terrains
+
+    try:
+        if isinstance(spec, str):
+            if spec.endswith(".toml"):
+                p = Path(spec)
+                if not p.is_absolute() and base_dir and not p.exists():
+                    p = Path(base_dir) / p
+                if not p.is_file():
+                    raise ScenarioError(f"{where}terrain file {spec!r} does not exist")
+                return p.stem, terrains.load_toml(p)
+            if spec not in terrains.PRESETS:
+                raise ScenarioError(
+                    f"{where}terrain = {spec!r} is unknown: must be a .toml file or "
+                    f"one of {terrains.names()}"
+                )
+            return spec, terrains.preset(spec)
+        d = _table(spec, "terrain", where)
+        if "preset" in d:
+            name = d.pop("preset")
+            base = _terrain(name, base_dir, where)[1]
+            if "kind" in d and d.pop("kind") != base.kind:
+                raise ScenarioError(
+                    f"{where}[terrain] kind must match preset kind {base.kind!r}"
+                )
+            fields = {**base.metadata(), **d}
+            fields.pop("effective_plate_mass", None)
+            label = name if not d else f"{name}-custom"
+            return label, terrains.from_dict(fields, where=f"{where}[terrain]")
+        t = terrains.from_dict(d, where=f"{where}[terrain]", base_dir=base_dir)
+        return t.kind, t
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError, KeyError) as e:
+        raise ScenarioError(f"{where}terrain: {e}") from None
+
+
+def _dataclass(cls, fields: dict, section: str, where: str):
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    _unknown(fields, allowed, section, where)
+    try:
+        return cls(**fields)
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{where}[{section}] {e}") from None
+
+
+def resolve(toml: dict | None = None, **options: Any) -> Scenario:
+    """A Scenario from TOML tables (load_toml) and options that override them:
+    terrain, controller, duration, seed, vref, sensor, pads (None: unset)."""
+    from khr3hv import controllers, episode, sensor, terrains
+    from khr3hv.mcu import ADCConfig
+
+    toml = dict(toml or {})
+    where = f"{toml.pop('_file')}: " if "_file" in toml else ""
+    base_dir = toml.pop("_dir", "")
+    opts = {k: v for k, v in options.items() if v is not None}
+
+    # terrain
+    if "terrain" in opts:
+        label, terrain = _terrain(opts["terrain"], "", "--")
+    else:
+        label, terrain = _terrain(
+            toml.get("terrain", DEFAULTS["terrain"]), base_dir, where
+        )
+
+    # sensor
+    sd = _table(toml.get("sensor", {}), "sensor", where)
+    _unknown(sd, ("preset", "pads"), "sensor", where)
+    s_preset = opts.get("sensor", sd.get("preset", sensor.DEFAULT_PRESET))
+    if s_preset not in sensor.PRESETS:
+        src = "--sensor" if "sensor" in opts else f"{where}[sensor] preset"
+        raise ScenarioError(
+            f"{src} = {s_preset!r} is unknown: must be one of {sorted(sensor.PRESETS)}"
+        )
+    pads = opts.get("pads", sd.get("pads", "single"))
+    if pads not in ("single", "quad"):
+        src = "--pads" if "pads" in opts else f"{where}[sensor] pads"
+        raise ScenarioError(f"{src} = {pads!r}: must be 'single' or 'quad'")
+
+    # controller
+    cd = _table(toml.get("controller", {}), "controller", where)
+    cname = opts.get("controller", cd.pop("name", DEFAULTS["controller"]))
+    cd.pop("name", None)
+    if cname not in controllers.names():
+        src = "--controller" if "controller" in opts else f"{where}[controller] name"
+        raise ScenarioError(
+            f"{src} = {cname!r} is unknown: must be one of {controllers.names()}"
+        )
+    cls = controllers.config_class(cname)
+    if "vref" in opts:
+        if "v_ref" not in {f.name for f in dataclasses.fields(cls)}:
+            raise ScenarioError(f"--vref: controller {cname!r} has no v_ref threshold")
+        v = opts["vref"]
+        if not (math.isfinite(v) and 0 < v < 5):
+            raise ScenarioError(f"--vref = {v!r}: must be in (0, 5) V")
+        cd["v_ref"] = float(v)
+    ccfg = _dataclass(cls, cd, "controller", where)
+
+    # adc
+    ad = _table(toml.get("adc", {}), "adc", where)
+    adc = _dataclass(ADCConfig, ad, "adc", where)
+    dt = terrains.DESIGN_TIMESTEP  # the model's physics step
+    if abs(round(adc.period / dt) * dt - adc.period) > 1e-9:
+        raise ScenarioError(
+            f"{where}[adc] period = {adc.period!r}: must be a multiple of the "
+            f"{dt:g} s physics timestep"
+        )
+
+    # run
+    rd = _table(toml.get("run", {}), "run", where)
+    _unknown(rd, RUN_FIELDS, "run", where)
+    run = {"duration": DEFAULTS["duration"], "seed": DEFAULTS["seed"]}
+    for k, v in rd.items():
+        run[k] = _check_run(k, v, f"{where}[run] ")
+    for k in ("duration", "seed"):
+        if k in opts:
+            run[k] = _check_run(k, opts[k], "--")
+    seed = run.pop("seed")
+
+    try:
+        cfg = episode.EpisodeConfig(
+            terrain=terrain,
+            controller=cname,
+            controller_config=ccfg,
+            adc=adc,
+            sensor=s_preset,
+            pads=pads,
+            **run,
+        )
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(str(e)) from None
+    name = toml.get("name")
+    if name is not None and (
+        not isinstance(name, str) or not name or "/" in name or name.startswith(".")
+    ):
+        raise ScenarioError(
+            f"{where}name = {name!r}: must be a non-empty file name (no '/', "
+            "not starting with '.')"
+        )
+    name = name or f"{label}-{cname}-s{seed}"
+    resolved = {
+        "name": name,
+        "terrain": {"label": label, **_terrain_meta(cfg, terrain, seed)},
+        "sensor": {"preset": s_preset, "pads": pads},
+        "controller": {"name": cname, **dataclasses.asdict(ccfg)},
+        "adc": dataclasses.asdict(adc),
+        "run": {
+            "duration": cfg.duration,
+            "seed": seed,
+            "perturb_xy": cfg.perturb_xy,
+            "perturb_yaw": cfg.perturb_yaw,
+            "vary_terrain_seed": cfg.vary_terrain_seed,
+        },
+    }
+    return Scenario(config=cfg, seed=seed, name=name, resolved=resolved)
+
+
+def _terrain_meta(cfg, terrain, seed: int) -> dict:
+    from khr3hv import terrains
+
+    t = terrains.replace(terrain, seed=seed) if cfg.vary_terrain_seed else terrain
+    return t.metadata()
+
+
+# -- outputs -------------------------------------------------------------------
+
+
+def _num(x: Any) -> Any:
+    x = x.item() if hasattr(x, "item") else x
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def summary_from_metrics(m: dict) -> dict:
+    """The metric part of summary.json from one episode's metric values."""
+    return {
+        "fell": bool(_num(m["fell"])),
+        "fall_time_s": _num(float(m["fall_time_s"])),
+        "steps": int(_num(m["steps"])),
+        "distance_m": _num(float(m["distance_m"])),
+        "mean_step_s": _num(float(m["mean_step_s"])),
+        "mean_transit_delay_s": _num(float(m["mean_transit_delay_s"])),
+        "peak_force_n": {
+            "left": _num(float(m["peak_force_l_n"])),
+            "right": _num(float(m["peak_force_r_n"])),
+        },
+    }
+
+
+def versions() -> dict:
+    import mujoco
+    import numpy
+
+    import khr3hv
+
+    out = {
+        "khr3hv": khr3hv.__version__,
+        "mujoco": mujoco.__version__,
+        "numpy": numpy.__version__,
+        "python": sys.version.split()[0],
+    }
+    try:
+        import rerun
+
+        out["rerun"] = rerun.__version__
+    except ImportError:
+        pass
+    return out
+
+
+def format_table(s: dict) -> str:
+    def f(v, unit=""):
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return f"{v:.4g}{unit}"
+        return f"{v}{unit}"
+
+    pk = s["peak_force_n"]
+    rows = [
+        ("fell", f(s["fell"])),
+        ("fall time", f(s["fall_time_s"], " s")),
+        ("steps", f(s["steps"])),
+        ("distance", f(s["distance_m"], " m")),
+        ("mean step", f(s["mean_step_s"], " s")),
+        ("mean transit delay", f(s["mean_transit_delay_s"], " s")),
+        ("peak force L / R", f"{f(pk['left'], ' N')} / {f(pk['right'], ' N')}"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    return "\n".join(f"  {a:<{w}}  {b}" for a, b in rows)
+
+
+class Progress:
+    """A \\r progress bar on a terminal; a few plain lines otherwise."""
+
+    def __init__(self, total: float, stream=None, tty: bool | None = None):
+        self.total, self.stream = total, stream or sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.last = -1
+
+    def __call__(self, t: float) -> None:
+        frac = min(1.0, (t + 1e-9) / self.total) if self.total > 0 else 1.0
+        if self.tty:
+            pct = int(frac * 100)
+            if pct != self.last:
+                self.last = pct
+                bar = "#" * (pct // 4)
+                self.stream.write(f"\r  [{bar:<25}] {pct:3d}%  t = {t:6.2f} s")
+                self.stream.flush()
+        else:
+            q = int(frac * 4)  # a line at 25, 50, 75 %
+            if q != self.last and q > 0:
+                self.last = q
+                print(f"  t = {t:.2f} / {self.total:g} s", file=self.stream)
+
+    def done(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _target_dir(args, name: str) -> Path:
+    out = Path(args.out) if args.out else Path("runs") / name
+    if out.exists() and not args.force:
+        raise ScenarioError(
+            f"output directory {str(out)!r} exists: pass --out NEW_DIR, or --force "
+            "to replace it"
+        )
+    if out.exists() and not out.is_dir():
+        raise ScenarioError(f"--out {str(out)!r} exists and is not a directory")
+    return out
+
+
+def execute(
+    sc: Scenario,
+    out: Path,
+    *,
+    rerun: bool = True,
+    spawn: bool = False,
+    connect: str | None = None,
+    plots: bool = True,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> dict:
+    """Run the scenario and write out/ {recording.rrd, summary.json, plots};
+    written to a temporary sibling directory that is renamed into place."""
+    from khr3hv import episode, recording
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private
+    try:
+        log = rec = None
+        v_ref = float(getattr(sc.config.controller_config, "v_ref", math.nan))
+        if rerun:
+            rec = recording.open_stream(
+                path=tmp / "recording.rrd", spawn=spawn, connect=connect
+            )
+            log = recording.RerunLog(rec, v_ref=v_ref, scenario=sc.resolved)
+        R = recording.Recorder(
+            pads=sc.config.pads, adc_lsb=sc.config.adc.lsb, log=log, progress=progress
+        )
+        t0 = time.perf_counter()
+        result = episode.run(sc.config, seeds=[sc.seed], on_tick=R)
+        R.finish()
+        wall = time.perf_counter() - t0
+        if progress is not None:
+            progress.done()
+        if rec is not None:
+            rec.flush()
+            rec.disconnect()
+        m = {k: v[0] for k, v in result.metrics.items()}
+        summary = {
+            "scenario": sc.resolved,
+            **summary_from_metrics(m),
+            "diverged": bool(m["diverged"]),
+            "warned": bool(m["warned"]),
+            "sim_duration_s": float(sc.config.duration),
+            "wall_time_s": wall,
+            "versions": versions(),
+            "files": [],
+        }
+        files = ["summary.json"]
+        if rerun:
+            files.append("recording.rrd")
+        if plots:
+            from khr3hv import plots as plots_mod
+
+            files += [
+                p.name
+                for p in plots_mod.plot_run(R.arrays(), tmp, v_ref=v_ref, title=sc.name)
+            ]
+        summary["files"] = sorted(files)
+        with open(tmp / "summary.json", "w") as f:
+            json.dump(summary, f, indent=2)
+            f.write("\n")
+        old = None
+        if out.exists():
+            if not force:
+                raise ScenarioError(f"output directory {str(out)!r} appeared meanwhile")
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(old)
+        tmp.rename(out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return summary
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def handle(args: argparse.Namespace) -> int:
+    try:
+        toml = load_toml(args.scenario) if args.scenario else None
+        sc = resolve(
+            toml,
+            terrain=args.terrain,
+            controller=args.controller,
+            duration=args.duration,
+            seed=args.seed,
+            vref=args.vref,
+            sensor=args.sensor,
+            pads=args.pads,
+        )
+        if args.name:
+            sc.name = sc.resolved["name"] = args.name
+        if args.no_rerun and (args.spawn or args.connect):
+            raise ScenarioError("--no-rerun conflicts with --spawn / --connect")
+        out = _target_dir(args, sc.name)
+    except ScenarioError as e:
+        print(f"khr3hv run: error: {e}", file=sys.stderr)
+        return 2
+    print(
+        f"khr3hv run {sc.name}: {sc.resolved['terrain']['label']}, "
+        f"{sc.config.controller}, {sc.config.duration:g} s, seed {sc.seed} -> {out}",
+        file=sys.stderr,
+    )
+    prog = None if args.quiet else Progress(sc.config.duration)
+    try:
+        s = execute(
+            sc,
+            out,
+            rerun=not args.no_rerun,
+            spawn=args.spawn,
+            connect=args.connect,
+            plots=not args.no_plots,
+            force=args.force,
+            progress=prog,
+        )
+    except ScenarioError as e:
+        print(f"khr3hv run: error: {e}", file=sys.stderr)
+        return 2
+    print(format_table(s))
+    print(f"  wrote {out}/: {', '.join(s['files'])}")
+    return 0
+
+
+def _float(name):
+    def conv(s):
+        try:
+            return float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: not a number") from None
+
+    return conv
+
+
+def _int(name):
+    def conv(s):
+        try:
+            return int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{name} = {s!r}: not an integer"
+            ) from None
+
+    return conv
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run a scenario: Rerun recording, summary.json and plots",
+        description="Run one episode (default: smooth-hard, table2, 10 s, seed 0) "
+        "and write runs/<terrain>-<controller>-s<seed>/ (recording.rrd, "
+        "summary.json, plots). Options override the scenario TOML.",
+    )
+    p.add_argument("scenario", nargs="?", help="scenario TOML file")
+    p.add_argument("--terrain", help="terrain preset name or terrain .toml file")
+    p.add_argument("--controller", help="controller name (table2, open-loop)")
+    p.add_argument("--duration", type=_float("--duration"), help="seconds (0, 3600]")
+    p.add_argument("--seed", type=_int("--seed"), help="episode seed (>= 0)")
+    p.add_argument("--vref", type=_float("--vref"), help="table2 threshold V_REF [V]")
+    p.add_argument("--sensor", help="sensor preset")
+    p.add_argument("--pads", help="foot pads: single or quad")
+    p.add_argument("--name", help="run name (default <terrain>-<controller>-s<seed>)")
+    p.add_argument("--out", help="output directory (default runs/<name>)")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing output directory"
+    )
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy",
+    )
+    p.add_argument("--no-rerun", action="store_true", help="no Rerun recording")
+    p.add_argument("--no-plots", action="store_true", help="no plot images")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=handle)

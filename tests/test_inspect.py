@@ -1,0 +1,99 @@
+"""`khr3hv inspect`: the summary rebuilt from the recording alone matches
+summary.json of the same run."""
+
+import json
+import socket
+
+import pytest
+
+from khr3hv.cli import main
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("insp") / "run"
+    # 3.5 s: a completed step and a transit delay on smooth-soft
+    argv = [
+        "run",
+        "--duration",
+        "3.5",
+        "--terrain",
+        "smooth-soft",
+        "--quiet",
+        "--no-plots",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    return out
+
+
+KEYS = (
+    "fell",
+    "fall_time_s",
+    "steps",
+    "distance_m",
+    "mean_step_s",
+    "mean_transit_delay_s",
+    "peak_force_n",
+)
+
+
+def test_round_trip_matches_summary(run_dir):
+    from khr3hv.inspect_cmd import summarize
+
+    s, a, scenario = summarize(run_dir / "recording.rrd")
+    ref = json.loads((run_dir / "summary.json").read_text())
+    assert s["steps"] >= 1
+    for k in KEYS:
+        assert s[k] == ref[k], k  # the same float64 values: exact
+    assert scenario == ref["scenario"]
+    assert s["ticks"] == 350 and a["f_press"].shape == (350, 2)
+    assert len(s["step_durations_s"]) == max(0, s["steps"] - 1)
+
+
+def test_cli_inspect_json_and_plots(run_dir, tmp_path, capsys):
+    rec = str(run_dir / "recording.rrd")
+    assert main(["inspect", rec, "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    ref = json.loads((run_dir / "summary.json").read_text())
+    assert {k: s[k] for k in KEYS} == {k: ref[k] for k in KEYS}
+    pdir = tmp_path / "plots"
+    assert main(["inspect", rec, "--plots", str(pdir)]) == 0
+    assert sorted(p.name for p in pdir.iterdir()) == ["feet.png", "legs_x.png"]
+    assert "steps" in capsys.readouterr().out
+    # plots already there: refused without --force
+    assert main(["inspect", rec, "--plots", str(pdir)]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert main(["inspect", rec, "--plots", str(pdir), "--force"]) == 0
+
+
+def test_bad_recording(tmp_path, capsys):
+    assert main(["inspect", str(tmp_path / "none.rrd")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_server_listens_on_loopback_only(run_dir):
+    """The reader's server binds 127.0.0.1 only (no network beyond loopback)."""
+    from pathlib import Path
+
+    import rerun.server
+
+    srv = rerun.server.Server(
+        host="127.0.0.1", datasets={"runs": [str(run_dir / "recording.rrd")]}
+    )
+    try:
+        url = srv.url()
+        assert "127.0.0.1" in url
+        port = int(url.rstrip("/").rsplit(":", 1)[1])
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+        tcp = Path("/proc/net/tcp")
+        if tcp.exists():
+            listen = [
+                line.split()[1]
+                for line in tcp.read_text().splitlines()[1:]
+                if line.split()[3] == "0A" and line.split()[1].endswith(f":{port:04X}")
+            ]
+            assert listen and all(a.startswith("0100007F") for a in listen), listen
+    finally:
+        srv.shutdown()

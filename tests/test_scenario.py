@@ -1,0 +1,186 @@
+"""Scenario resolution: defaults, TOML tables, option precedence, and a
+clear error naming every bad option or field."""
+
+import math
+
+import pytest
+
+from khr3hv.cli import build_parser
+from khr3hv.scenario import ScenarioError, load_toml, resolve
+
+
+def _toml(tmp_path, text, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return load_toml(p)
+
+
+def test_defaults():
+    sc = resolve()
+    assert sc.name == "smooth-hard-table2-s0"
+    assert sc.seed == 0
+    assert sc.config.duration == 10.0
+    assert sc.config.controller == "table2"
+    assert sc.config.controller_config.v_ref == 0.75
+    r = sc.resolved
+    assert r["terrain"]["label"] == "smooth-hard"
+    assert r["terrain"]["kind"] == "flat" and r["terrain"]["stiffness"] == 1e5
+    assert r["controller"]["name"] == "table2"
+    assert r["adc"]["period"] == 0.01
+    assert r["run"] == {
+        "duration": 10.0,
+        "seed": 0,
+        "perturb_xy": 0.002,
+        "perturb_yaw": 0.02,
+        "vary_terrain_seed": True,
+    }
+
+
+def test_options_override_toml(tmp_path):
+    d = _toml(
+        tmp_path,
+        'terrain = "smooth-soft"\n[controller]\nv_ref = 0.7\nn_steps = 3\n'
+        "[adc]\nnoise = 0.005\n[run]\nduration = 4.0\nseed = 3\n",
+    )
+    sc = resolve(d)
+    assert sc.name == "smooth-soft-table2-s3"
+    assert sc.config.controller_config.n_steps == 3
+    assert sc.config.adc.noise == 0.005
+    sc = resolve(d, terrain="non-smooth-hard", duration=1.5, seed=4, vref=0.8)
+    assert sc.name == "non-smooth-hard-table2-s4"
+    assert sc.config.duration == 1.5 and sc.seed == 4
+    assert sc.config.controller_config.v_ref == 0.8
+    assert sc.config.controller_config.n_steps == 3  # kept from the file
+    assert sc.resolved["terrain"]["seed"] == 4  # the episode seed seeds terrain
+
+
+def test_terrain_table_and_file(tmp_path):
+    d = _toml(tmp_path, '[terrain]\npreset = "smooth-soft"\nstiffness = 8000.0\n')
+    sc = resolve(d)
+    assert sc.resolved["terrain"]["stiffness"] == 8000.0
+    assert sc.resolved["terrain"]["label"] == "smooth-soft-custom"
+    (tmp_path / "ground.toml").write_text('kind = "flat"\nstiffness = 2e4\n')
+    d = _toml(tmp_path, 'terrain = "ground.toml"\n')  # relative to the file
+    sc = resolve(d)
+    assert sc.resolved["terrain"]["stiffness"] == 2e4
+    assert sc.name.startswith("ground-")
+
+
+def test_examples_resolve():
+    from pathlib import Path
+
+    files = sorted(Path(__file__).parents[1].glob("examples/scenarios/*.toml"))
+    assert files
+    for f in files:
+        sc = resolve(load_toml(f))
+        assert sc.config.duration > 0
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("durration = 3\n", ["durration", "allowed"]),
+        ("[run]\ndurration = 3\n", ["[run]", "durration", "duration"]),
+        ("[run]\nduration = -1\n", ["duration", "(0, 3600]"]),
+        ("[run]\nduration = 'x'\n", ["duration"]),
+        ("[run]\nseed = 1.5\n", ["seed", "integer"]),
+        ("[run]\nseed = -1\n", ["seed", ">= 0"]),
+        ("[run]\nvary_terrain_seed = 1\n", ["vary_terrain_seed", "true or false"]),
+        ("[run]\nperturb_xy = 1.0\n", ["perturb_xy"]),
+        ("terrain = 'nowhere'\n", ["terrain", "nowhere", "smooth-hard"]),
+        ("terrain = 'missing.toml'\n", ["missing.toml", "does not exist"]),
+        ("[terrain]\npreset = 'smooth-hard'\nstiffness = 1\n", ["stiffness"]),
+        ("[terrain]\nkind = 'flat'\nbogus = 1\n", ["bogus"]),
+        ("[sensor]\npreset = 'x'\n", ["[sensor] preset", "a201-khr3hv"]),
+        ("[sensor]\npads = 'three'\n", ["pads", "quad"]),
+        ("[sensor]\ngain = 1\n", ["gain", "pads"]),
+        ("[controller]\nname = 'nope'\n", ["[controller] name", "table2"]),
+        ("[controller]\nv_reff = 0.7\n", ["v_reff", "v_ref"]),
+        ("[controller]\nv_ref = 9.0\n", ["v_ref", "(0, 5)"]),
+        ("[adc]\nbits = 0\n", ["[adc]", "bits"]),
+        ("[adc]\nrate = 1\n", ["[adc]", "rate", "period"]),
+        ("[adc]\nperiod = 0.0105\n", ["period", "timestep"]),
+        ("run = 3\n", ["[run]", "table"]),
+        ("name = 'a/b'\n", ["name", "'/'"]),
+        ("[run\n", ["malformed TOML"]),
+    ],
+)
+def test_bad_toml_field_is_named(tmp_path, text, words):
+    with pytest.raises(ScenarioError) as e:
+        resolve(_toml(tmp_path, text))
+    msg = str(e.value)
+    assert msg.startswith("s.toml: ")
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+@pytest.mark.parametrize(
+    "opts, words",
+    [
+        ({"terrain": "moon"}, ["--terrain", "moon"]),
+        ({"controller": "pid"}, ["--controller", "pid", "open-loop"]),
+        ({"duration": 0.0}, ["--duration", "(0, 3600]"]),
+        ({"duration": math.inf}, ["--duration"]),
+        ({"seed": -2}, ["--seed", ">= 0"]),
+        ({"vref": 5.5}, ["--vref", "(0, 5)"]),
+        ({"sensor": "x"}, ["--sensor"]),
+        ({"pads": "two"}, ["--pads"]),
+    ],
+)
+def test_bad_option_is_named(opts, words):
+    with pytest.raises(ScenarioError) as e:
+        resolve(**opts)
+    for w in words:
+        assert w in str(e.value), (w, str(e.value))
+
+
+def test_missing_scenario_file(tmp_path):
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_toml(tmp_path / "no.toml")
+
+
+def test_parser():
+    p = build_parser()
+    a = p.parse_args(["run"])
+    assert a.scenario is None and a.terrain is None and not a.no_rerun
+    a = p.parse_args(
+        [
+            "run",
+            "x.toml",
+            "--terrain",
+            "smooth-soft",
+            "--controller",
+            "open-loop",
+            "--duration",
+            "2",
+            "--seed",
+            "3",
+            "--vref",
+            "0.7",
+            "--out",
+            "o",
+            "--no-rerun",
+            "--force",
+            "--connect",
+            "rerun+http://127.0.0.1:9876/proxy",
+        ]
+    )
+    assert (a.scenario, a.terrain, a.controller) == (
+        "x.toml",
+        "smooth-soft",
+        "open-loop",
+    )
+    assert (a.duration, a.seed, a.vref, a.out) == (2.0, 3, 0.7, "o")
+    assert a.no_rerun and a.force and a.connect.startswith("rerun+http")
+    a = p.parse_args(["inspect", "r.rrd", "--plots", "d"])
+    assert a.recording == "r.rrd" and a.plots == "d"
+
+
+@pytest.mark.parametrize(
+    "argv, word", [(["--seed", "x"], "--seed"), (["--duration", "long"], "--duration")]
+)
+def test_parser_rejects_non_numbers(capsys, argv, word):
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args(["run", *argv])
+    assert e.value.code == 2
+    assert word in capsys.readouterr().err
