@@ -9,7 +9,12 @@ import importlib
 import sys
 
 # modules that provide subcommands
-COMMANDS: tuple[str, ...] = ("khr3hv.sweep", "khr3hv.view_cmd")
+COMMANDS: tuple[str, ...] = (
+    "khr3hv.sweep",
+    "khr3hv.scenario",
+    "khr3hv.inspect_cmd",
+    "khr3hv.view_cmd",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
