@@ -708,7 +708,8 @@ def run_sweep(
     """Run (or finish) the sweep into out; returns {"episodes": table,
     "summary": table}."""
     out = Path(out)
-    threads = threads or os.cpu_count() or 1
+    # ray: many one-thread tasks fill a cluster; local: one Batch, all cores
+    threads = threads or (1 if backend == "ray" else os.cpu_count() or 1)
     prepare_dir(out, p, spec_text or json.dumps(p.spec))
     todo = pending_chunks(out, p)
     done = len(p.episodes) - sum(len(p.chunk(i)) for i in todo)
@@ -944,7 +945,7 @@ def register(subparsers) -> None:
         "--threads",
         type=int,
         default=0,
-        help="Batch threads (local: default all cores; ray: per task)",
+        help="Batch threads (local: default all cores; ray: per task, default 1)",
     )
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument(
@@ -993,6 +994,13 @@ def _cmd_sweep(args) -> int:
     except SpecError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(
+            "interrupted: finished chunks are kept in --out; run the same command "
+            "again to resume",
+            file=sys.stderr,
+        )
+        return 130
     print(format_summary(res["summary"]))
     print(f"{len(p.episodes)} episodes, {len(p.points)} points -> {args.out}")
     return 0

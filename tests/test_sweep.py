@@ -263,7 +263,8 @@ def test_rerun_finished_is_noop_and_changed_spec_refused(finished, tmp_path, cap
     assert os.listdir(tmp_path / "mine") == ["notes.txt"]
 
 
-def test_resume_after_sigkill(finished, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+def test_resume_after_kill(finished, tmp_path, sig):
     spec, ref_out, _ = finished
     out = tmp_path / "out"
     cmd = [
@@ -283,8 +284,9 @@ def test_resume_after_sigkill(finished, tmp_path):
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline
         time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.send_signal(sig)
+    rc = proc.wait()
+    assert rc == (130 if sig == signal.SIGINT else -signal.SIGKILL)
     done = sorted((out / "chunks").glob("chunk-*.parquet"))
     assert 1 <= len(done) < 3, "killed too late to test resume"
     kept = {f.name: f.read_bytes() for f in done}
