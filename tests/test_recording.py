@@ -1,0 +1,108 @@
+"""Recorder buffers and the Rerun geometry: shapes, values against the
+episode's own trace, geoms per body, height-field mesh."""
+
+import numpy as np
+import pytest
+
+from khr3hv import episode, recording, scene, terrains
+
+
+@pytest.fixture(scope="module")
+def traced():
+    cfg = episode.EpisodeConfig(duration=0.5)
+    rec = recording.Recorder(adc_lsb=cfg.adc.lsb)
+    r = episode.run(cfg, trace=True, on_tick=rec)
+    rec.finish()
+    return r, rec
+
+
+def test_recorder_matches_trace(traced):
+    r, rec = traced
+    a = rec.arrays()
+    n = 50
+    assert a["time"].shape == (n,)
+    for k in ("f_press", "z", "V_out", "adc", "foot_x", "foot_z"):
+        assert a[k].shape == (n, 2), k
+    assert a["xpos"].shape[0] == n and a["xquat"].shape[2] == 4
+    tr = {k: v[:, 0] for k, v in r.trace.items() if k != "time"}
+    np.testing.assert_array_equal(a["time"], r.trace["time"])
+    np.testing.assert_array_equal(a["f_press"], tr["f_press"])
+    np.testing.assert_array_equal(a["V_out"], tr["v_out"])
+    np.testing.assert_array_equal(a["foot_z"], tr["foot_z"])
+    np.testing.assert_array_equal(a["torso_pos"], tr["torso_pos"])
+    np.testing.assert_array_equal(a["torso_zaxis"], tr["torso_zaxis"])
+    np.testing.assert_array_equal(a["phase"], tr["ctl_phase"])
+    np.testing.assert_allclose(a["adc"], tr["adc_counts"] * 5.0 / 1024)
+    # sensor deflection: >= 0, larger under more force
+    assert (a["z"] >= 0).all() and a["z"].max() > 0
+    assert rec.final_torso_pos.shape == (3,)
+    assert rec.end_time() == pytest.approx(0.5)
+
+
+def test_geoms_by_body_robot():
+    import rerun as rr
+
+    m = scene.build_model(terrain=terrains.get("smooth-hard"))
+    g = recording.geoms_by_body(m)
+    torso = m.body("torso").id
+    assert torso in g
+    kinds = {type(a) for items in g.values() for _, a in items}
+    assert rr.Boxes3D in kinds  # the visual geoms are boxes
+    # compliant ground: the two plates are bodies with boxes
+    assert m.body("terrain_plate_l").id in g
+    nvis = sum(
+        1 for i in range(m.ngeom) if m.geom_group[i] != 3 and m.geom_rgba[i][3] > 0
+    )
+    logged = 0
+    for items in g.values():
+        for _, a in items:
+            for field in ("half_sizes", "lengths"):
+                col = getattr(a, field, None)
+                if col is not None:
+                    logged += len(col.as_arrow_array())
+                    break
+    assert logged == nvis
+
+
+def test_hfield_mesh():
+    m = scene.build_model(terrain=terrains.get("non-smooth-soft"))
+    assert m.nhfield == 2
+    v, tri = recording._hfield_mesh(m, 0)
+    nrow, ncol = int(m.hfield_nrow[0]), int(m.hfield_ncol[0])
+    assert v.shape == (nrow * ncol, 3)
+    assert tri.shape == (2 * (nrow - 1) * (ncol - 1), 3)
+    assert tri.min() == 0 and tri.max() == nrow * ncol - 1
+    rx, ry, top, _ = m.hfield_size[0]
+    assert np.allclose(np.abs(v[:, :2]).max(0), [rx, ry])
+    assert 0 <= v[:, 2].min() and v[:, 2].max() <= top + 1e-12
+
+
+def test_blueprint_builds():
+    import rerun.blueprint as rrb
+
+    assert isinstance(recording.blueprint(), rrb.Blueprint)
+
+
+def test_geom_types_capsule_sphere_cylinder():
+    import mujoco
+    import rerun as rr
+
+    spec = mujoco.MjSpec()
+    b = spec.worldbody.add_body(name="b", pos=[0, 0, 1])
+    G = mujoco.mjtGeom
+    b.add_geom(type=G.mjGEOM_CAPSULE, size=[0.01, 0.05, 0], pos=[0.1, 0, 0])
+    b.add_geom(type=G.mjGEOM_SPHERE, size=[0.02, 0, 0])
+    b.add_geom(type=G.mjGEOM_CYLINDER, size=[0.03, 0.04, 0])
+    b.add_geom(type=G.mjGEOM_CAPSULE, size=[0.01, 0.05, 0], group=3)  # collision
+    spec.worldbody.add_geom(type=G.mjGEOM_PLANE, size=[0, 0, 1])
+    m = spec.compile()
+    g = recording.geoms_by_body(m)
+    items = dict(g[1])
+    assert set(items) == {"capsules", "spheres", "cylinders"}
+    cap = items["capsules"]
+    assert isinstance(cap, rr.Capsules3D)
+    # centred MuJoCo capsule -> rerun capsule starting at one cap: z - half
+    start = cap.translations.as_arrow_array().to_pylist()[0]
+    assert np.allclose(start, [0.1, 0, -0.05])
+    assert np.allclose(cap.lengths.as_arrow_array().to_pylist(), [0.1])
+    assert [n for n, _ in g[0]] == ["plane0"]
