@@ -22,6 +22,7 @@ def read_frame(path: str | Path):
     """The recording as a pandas DataFrame indexed by sim_time (one row per
     logged time; static data in every row)."""
     import rerun.server
+    from datafusion import col
 
     path = Path(path)
     if not path.is_file():
@@ -31,7 +32,10 @@ def read_frame(path: str | Path):
     try:
         client = srv.client()
         ds = client.get_dataset("runs")
-        return ds.reader(index="sim_time").to_pandas()
+        df = ds.reader(index="sim_time")
+        # the 3-D scene is not needed for the metrics: leave its columns out
+        keep = [n for n in df.schema().names if not n.startswith("/world")]
+        return df.select(*[col(n) for n in keep]).to_pandas()
     finally:
         srv.shutdown()
 

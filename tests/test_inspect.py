@@ -97,3 +97,50 @@ def test_server_listens_on_loopback_only(run_dir):
             assert listen and all(a.startswith("0100007F") for a in listen), listen
     finally:
         srv.shutdown()
+
+
+def test_recording_holds_scene_and_series(run_dir):
+    """Static geometry once, per-tick body transforms, arrows, events."""
+    import rerun.server
+
+    srv = rerun.server.Server(
+        host="127.0.0.1", datasets={"runs": [str(run_dir / "recording.rrd")]}
+    )
+    try:
+        ds = srv.client().get_dataset("runs")
+        names = set(ds.reader(index="sim_time").schema().names)
+        static = ds.reader(index=None).to_pandas()
+    finally:
+        srv.shutdown()
+    for n in (
+        "/world/torso:Transform3D:translation",
+        "/world/left_foot:Transform3D:quaternion",
+        "/world/terrain_plate_l:Transform3D:translation",
+        "/world/pad_force:Arrows3D:vectors",
+        "/controller/events:TextLog:text",
+        "/legs/x/left:Scalars:scalars",
+        "/feet/right/adc:Scalars:scalars",
+        "/feet/v_ref:Scalars:scalars",
+    ):
+        assert n in names, n
+    assert "/world/torso/boxes:Boxes3D:half_sizes" in static.columns
+    assert "/world/torso:Transform3D:translation" not in static.columns
+
+
+def test_round_trip_of_a_fall(tmp_path):
+    """A fast open-loop weight shift topples the robot: fall time, steps and
+    distance at the fall come back from the recording too."""
+    from khr3hv.inspect_cmd import summarize
+
+    toml = tmp_path / "fall.toml"
+    toml.write_text(
+        '[controller]\nname = "open-loop"\nshift_roll = 0.166\nshift_time = 0.2\n'
+        "[run]\nduration = 2.0\n"
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(toml), "--quiet", "--no-plots", "--out", str(out)]) == 0
+    ref = json.loads((out / "summary.json").read_text())
+    assert ref["fell"] is True and 0 < ref["fall_time_s"] < 2.0
+    s, _, _ = summarize(out / "recording.rrd")
+    for k in KEYS:
+        assert s[k] == ref[k], k
