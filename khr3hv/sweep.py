@@ -745,7 +745,8 @@ def _run_ray(p: Plan, todo: list[int], threads: int, address, save) -> None:
 
     started = not ray.is_initialized()
     if started:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        kw = {} if address else {"_node_ip_address": "127.0.0.1"}  # loopback only
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, **kw)
     try:
         total = int(ray.cluster_resources().get("CPU", 1))
         per = max(1, min(threads, total))
@@ -978,6 +979,9 @@ def _cmd_sweep(args) -> int:
             f"error: --threads = {args.threads}: must be >= 0 (0: all cores)",
             file=sys.stderr,
         )
+        return 2
+    if args.address and args.backend != "ray":
+        print("error: --address needs --backend ray", file=sys.stderr)
         return 2
     try:
         p = load_spec(args.spec)
