@@ -167,10 +167,11 @@ def test_batch_equals_single_runs():
     # per-simulation models (rough grounds differ in stiffness and seed) and
     # two controller configs in one chunk
     p = plan(
-        SPEC.replace("chunk_size = 3", "chunk_size = 8").replace(
-            "duration = 0.5", "duration = 0.6"
-        )
+        SPEC.replace("chunk_size = 3", "chunk_size = 5")
+        .replace("episodes_per_point = 2", "episodes_per_point = 1")
+        .replace("[grid]", "[grid]\nseed = [5, 9]")
     )
+    assert len({e.key for e in p.chunk(0)}) == 2
     cols = sweep.run_chunk(p.chunk(0), threads=2)
     for n, e in enumerate(p.chunk(0)):
         one = episode.run(e.config, [e.seed], nthread=1).per_episode()[0]
@@ -181,6 +182,7 @@ def test_batch_equals_single_runs():
     # different stiffness and seeds give different episodes (v_ref acts only
     # from the first step on)
     assert len(set(cols["peak_force_l_n"][:4])) == 4
+    assert sorted(set(cols["seed"])) == [5, 9]
 
 
 def test_diverging_simulation_isolated():
