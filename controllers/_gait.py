@@ -21,8 +21,8 @@ from khr3hv import robot
 # Phase codes (also logged as the controller's state).
 SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE = range(8)
 PHASES = ("settle", "shift", "wait", "lift", "swing", "down", "center", "done")
-ROLL, XL, XR, HL, HR = range(5)
-NPARAM = 5
+ROLL, XL, XR, HL, HR, CROUCH = range(6)
+NPARAM = 6
 LEFT, RIGHT = 0, 1
 
 THIGH = 0.065  # [m] hip pitch to knee (model README)
@@ -54,6 +54,8 @@ class GaitConfig:
     down_time: float = 0.2  # [s]
     center_time: float = 0.6  # [s] back to the stable position at the end
     bend: float = robot.STABLE_BEND  # [rad] knee half-bend of the stable pose
+    crouch: float = 0.0  # [m] hip lowered during settle, kept while walking
+    land_height: float = 0.003  # [m] down target; the next shift loads the foot
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_steps, int) and self.n_steps >= 0):
@@ -72,6 +74,10 @@ class GaitConfig:
                 f"shift_roll = {self.shift_roll!r}: must be in (0, {_ANKLE_ROLL_MAX}]"
                 " rad (ankle roll range)"
             )
+        if self.crouch > 0.03:
+            raise ValueError(f"crouch = {self.crouch!r}: must be in [0, 0.03] m")
+        if self.land_height > self.unload + self.lift_height:
+            raise ValueError("land_height must be <= unload + lift_height")
         if self.lift_height + self.unload > 0.06:
             raise ValueError("lift_height + unload must be <= 0.06 m")
 
@@ -90,12 +96,14 @@ def leg_ik(x: np.ndarray, h: np.ndarray, bend: float):
     return hip, knee, -(hip + knee)
 
 
-def targets(params: np.ndarray, bend: float) -> np.ndarray:
-    """Servo targets (nsim, nu) in actuator order from posture params."""
+def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
+    """Servo targets (nsim, nu) in actuator order from posture params; the
+    CROUCH column (0..1) lowers the hip by that fraction of `crouch` [m]."""
     out = np.zeros((params.shape[0], len(robot.ACTUATOR_NAMES)))
     roll = params[:, ROLL]
     for side, xi, hi in (("left", XL, HL), ("right", XR, HR)):
-        hip, knee, ankle = leg_ik(params[:, xi], params[:, hi], bend)
+        h = params[:, hi] + crouch * params[:, CROUCH]  # feet up = hip down
+        hip, knee, ankle = leg_ik(params[:, xi], h, bend)
         out[:, _JOINT[f"{side}_hip_pitch"]] = hip
         out[:, _JOINT[f"{side}_knee"]] = knee
         out[:, _JOINT[f"{side}_ankle_pitch"]] = ankle
@@ -132,8 +140,10 @@ class Sequencer:
         self.stance = np.full(n, LEFT, dtype=np.int64)  # V_L gates the right leg
         self.steps = np.zeros(n, dtype=np.int64)  # commanded steps put down
         self.closing = np.zeros(n, dtype=bool)
+        if self.config.n_steps > 0:
+            self.p1[:, CROUCH] = 1.0  # settle lowers the hip
         self.params = np.zeros((n, NPARAM))
-        self.ctrl = targets(self.params, self.config.bend)
+        self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
         return self.ctrl.copy()
 
     def state(self) -> dict[str, np.ndarray]:
@@ -187,7 +197,7 @@ class Sequencer:
         tau = np.where(np.isfinite(dur) & (dur > 0), tau, 1.0)
         s = 0.5 - 0.5 * np.cos(np.pi * tau)
         self.params = self.p0 + (self.p1 - self.p0) * s[:, None]
-        self.ctrl = targets(self.params, self.config.bend)
+        self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
         return self.ctrl.copy()
 
     def _advance(self, done: np.ndarray, t: float) -> None:
@@ -215,6 +225,7 @@ class Sequencer:
         st_x = np.where(self.stance == LEFT, XL, XR)
         sw_h, st_h = sw_x + 2, st_x + 2
         shift = nxt | (done & (old == SETTLE))
+        p1[shift, CROUCH] = 1.0
         if c.n_steps == 0:
             # no steps: straight to the stable position
             new[done & (old == SETTLE)] = DONE
@@ -241,7 +252,7 @@ class Sequencer:
         m = done & (old == SWING)
         new[m] = DOWN
         r = rows[m]
-        p1[r, sw_h[r]] = 0.0
+        p1[r, sw_h[r]] = c.land_height
         m = done & (old == CENTER)
         new[m] = DONE
 

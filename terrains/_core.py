@@ -24,6 +24,11 @@ import numpy as np
 # penetration is ~1 um for the robot, so the plate spring sets the sinkage.
 CONTACT_SOLREF = (0.002, 1.0)
 CONTACT_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
+# Height fields: a box pad whose edge lies on a prism boundary gets side
+# contacts (normals along x/y) that squeeze it with tens to hundreds of N at
+# the stiff solref above; 5 ms removes them (docs/terrains.md). The plate
+# spring still sets the sinkage.
+HFIELD_SOLREF = (0.005, 1.0)
 GROUND_PRIORITY = 1
 # Timestep the plate mass is sized for (implicitfast treats damping
 # implicitly, the spring explicitly: keep omega * dt <= 1/sqrt(2)).
@@ -538,7 +543,10 @@ class _Builder:
             userdata=data.ravel().astype(np.float32).tolist(),
         )
         pos = [t.center[0], (yy[0] + yy[-1]) / 2, lo]
-        self._geom(body, name, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=name)
+        g = self._geom(
+            body, name, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=name
+        )
+        g.solref = list(HFIELD_SOLREF)
 
     def _geom(self, body, name, gtype, **kw):
         g = body.add_geom(name=name, type=gtype, **kw)

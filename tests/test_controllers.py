@@ -205,3 +205,29 @@ def test_adc_noise_and_seed():
     # no noise: exact quantisation, seed irrelevant
     q = MCU(ADCConfig(), nsim=3, seed=5).read(v)[1]
     np.testing.assert_array_equal(q, MCU(ADCConfig(), nsim=3, seed=9).read(v)[1])
+
+
+def test_land_height_and_crouch():
+    """The swing foot is put down land_height above the ground height; crouch
+    lowers both feet' targets (hip down) after the settle phase."""
+    c = controllers.make("table2", 1, land_height=0.002, crouch=0.005)
+    t = 0.0
+    c.reset()
+    while c.phase[0] != g.SHIFT:
+        c.step(np.full((1, 2), 0.6), t)
+        t += DT
+    assert c.params[0, g.CROUCH] == pytest.approx(1.0, abs=0.01)
+    _, knee, _ = g.leg_ik(np.zeros(1), np.array([0.005]), c.config.bend)
+    assert c.ctrl[0, g._JOINT["left_knee"]] == pytest.approx(knee[0], abs=0.02)
+    assert knee[0] > 2 * c.config.bend
+    while c.phase[0] != g.DOWN:
+        c.step(np.array([[4.0, 0.0]]), t)
+        t += DT
+    for _ in range(round(c.config.down_time / DT) - 1):
+        c.step(np.array([[4.0, 0.0]]), t)
+        t += DT
+    assert c.params[0, g.HR] == pytest.approx(0.002, abs=5e-4)
+    with pytest.raises(ValueError, match="crouch"):
+        controllers.Table2Config(crouch=0.05)
+    with pytest.raises(ValueError, match="land_height"):
+        controllers.Table2Config(land_height=0.1)
