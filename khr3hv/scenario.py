@@ -21,6 +21,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import sys
 import tempfile
 import time
@@ -35,6 +36,7 @@ RUN_FIELDS = {
     "perturb_yaw": (float, "in [0, 0.5] rad"),
     "vary_terrain_seed": (bool, "true or false"),
 }
+URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 SECTIONS = ("name", "terrain", "sensor", "controller", "adc", "run")
 DEFAULTS = {
     "terrain": "smooth-hard",
@@ -431,7 +433,11 @@ def execute(
         if progress is not None:
             progress.done()
         if rec is not None:
-            rec.flush()
+            # an unreachable viewer must not hang the run; the file is local
+            try:
+                rec.flush(timeout_sec=10.0 if (spawn or connect) else 1e38)
+            except RuntimeError as e:
+                print(f"khr3hv run: warning: viewer: {e}", file=sys.stderr)
             rec.disconnect()
         m = {k: v[0] for k, v in result.metrics.items()}
         summary = {
@@ -473,6 +479,10 @@ def execute(
         raise
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
 def handle(args: argparse.Namespace) -> int:
     try:
         toml = load_toml(args.scenario) if args.scenario else None
@@ -490,6 +500,11 @@ def handle(args: argparse.Namespace) -> int:
             sc.name = sc.resolved["name"] = args.name
         if args.no_rerun and (args.spawn or args.connect):
             raise ScenarioError("--no-rerun conflicts with --spawn / --connect")
+        if args.connect and not args.connect.startswith(URL_SCHEMES):
+            raise ScenarioError(
+                f"--connect {args.connect!r}: must start with one of "
+                f"{', '.join(URL_SCHEMES)} (e.g. rerun+http://127.0.0.1:9876/proxy)"
+            )
         out = _target_dir(args, sc.name)
     except ScenarioError as e:
         print(f"khr3hv run: error: {e}", file=sys.stderr)
@@ -500,6 +515,8 @@ def handle(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     prog = None if args.quiet else Progress(sc.config.duration)
+    # SIGTERM unwinds like Ctrl-C, so the temporary directory is removed
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         s = execute(
             sc,
