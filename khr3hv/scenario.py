@@ -167,7 +167,8 @@ def _dataclass(cls, fields: dict, section: str, where: str):
 
 def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     """A Scenario from TOML tables (load_toml) and options that override them:
-    terrain, controller, duration, seed, vref, sensor, pads (None: unset)."""
+    terrain, controller, duration, seed, vref, sensor, pads, name (None:
+    unset)."""
     from khr3hv import controllers, episode, sensor, terrains
     from khr3hv.mcu import ADCConfig
 
@@ -250,14 +251,9 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
         )
     except (TypeError, ValueError) as e:
         raise ScenarioError(str(e)) from None
-    name = toml.get("name")
-    if name is not None and (
-        not isinstance(name, str) or not name or "/" in name or name.startswith(".")
-    ):
-        raise ScenarioError(
-            f"{where}name = {name!r}: must be a non-empty file name (no '/', "
-            "not starting with '.')"
-        )
+    name = opts.get("name", toml.get("name"))
+    if name is not None:
+        check_name(name, "--name" if "name" in opts else f"{where}name")
     name = name or f"{label}-{cname}-s{seed}"
     resolved = {
         "name": name,
@@ -274,6 +270,14 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
         },
     }
     return Scenario(config=cfg, seed=seed, name=name, resolved=resolved)
+
+
+def check_name(name: Any, src: str) -> None:
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ScenarioError(
+            f"{src} = {name!r}: must be a non-empty file name (no '/', "
+            "not starting with '.')"
+        )
 
 
 def _terrain_meta(cfg, terrain, seed: int) -> dict:
@@ -495,9 +499,8 @@ def handle(args: argparse.Namespace) -> int:
             vref=args.vref,
             sensor=args.sensor,
             pads=args.pads,
+            name=args.name,
         )
-        if args.name:
-            sc.name = sc.resolved["name"] = args.name
         if args.no_rerun and (args.spawn or args.connect):
             raise ScenarioError("--no-rerun conflicts with --spawn / --connect")
         if args.connect and not args.connect.startswith(URL_SCHEMES):

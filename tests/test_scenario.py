@@ -184,3 +184,11 @@ def test_parser_rejects_non_numbers(capsys, argv, word):
         build_parser().parse_args(["run", *argv])
     assert e.value.code == 2
     assert word in capsys.readouterr().err
+
+
+def test_name_option_and_bad_name():
+    assert resolve(name="mine").name == "mine"
+    assert resolve(name="mine").resolved["name"] == "mine"
+    for bad in ("", "a/b", ".hidden"):
+        with pytest.raises(ScenarioError, match="--name"):
+            resolve(name=bad)
