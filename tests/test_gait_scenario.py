@@ -11,7 +11,7 @@ import pytest
 from khr3hv import episode
 from khr3hv.mcu import ADCConfig
 
-# Not yet robust on rough ground (1-2 falls in 5 seeds, docs/gait.md): kept
+# Not yet robust on rough ground (1 fall in 5 seeds each, docs/gait.md): kept
 # as non-strict xfail so a fix shows up as XPASS.
 _ROUGH = pytest.mark.xfail(reason="table2 falls on some rough seeds", strict=False)
 PRESETS = (
