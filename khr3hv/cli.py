@@ -14,6 +14,7 @@ COMMANDS: tuple[str, ...] = (
     "khr3hv.scenario",
     "khr3hv.inspect_cmd",
     "khr3hv.view_cmd",
+    "khr3hv.analyzer_cmd",
 )
 
 

@@ -1,0 +1,249 @@
+"""`khr3hv record`, `khr3hv analyze`, `khr3hv fit`: the pressure-sensor
+analyzer bridge (docs/analyzer.md)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "record",
+        help="record the Arduino analyzer's serial stream to a new CSV",
+        description="Read firmware/analyzer's CSV stream from a serial port into "
+        "a new file (flushed per line, never overwritten). Malformed lines are "
+        "counted and skipped; a vanished port ends the recording, keeping the data.",
+    )
+    p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyACM0")
+    p.add_argument("--baud", type=int, default=115200, help="default 115200")
+    p.add_argument("--out", required=True, help="new CSV file to write")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument(
+        "--rerun",
+        metavar="TARGET",
+        help="stream V_L, V_R live into Rerun: 'spawn' (open a viewer), "
+        "'connect' (a running viewer) or a new FILE.rrd",
+    )
+    p.set_defaults(func=_record)
+
+    p = subparsers.add_parser(
+        "analyze",
+        help="contact events, transit delays and step timing of a sensor log",
+        description="Detect each foot's contacts in an analyzer CSV, a simulation "
+        "trace (.npz from khr3hv.analyzer.save_trace) or recording (.rrd), measure "
+        "transit delays and step timing as the simulation summary does, and draw "
+        "the Fig. 6f style plot.",
+    )
+    p.add_argument("log", help="FILE.csv, FILE.npz or FILE.rrd")
+    p.add_argument("--compare", metavar="LOG", help="a second log (e.g. simulated)")
+    p.add_argument("--sensor", default=None, help="sensor preset name or .toml")
+    p.add_argument("--v-ref", type=float, help="V_REF [V] (default: table2's)")
+    p.add_argument(
+        "--v-contact",
+        type=float,
+        help="contact threshold [V] (default: the "
+        "sensor model's V_out at the simulation's contact force)",
+    )
+    p.add_argument("--plot", metavar="PNG", help="write the plot here (new file)")
+    p.add_argument("--json", metavar="FILE", help="write the summary here (new file)")
+    p.set_defaults(func=_analyze)
+
+    p = subparsers.add_parser(
+        "fit",
+        help="fit the sensor model to force/voltage data, write a preset",
+        description="Least-squares fit of the sensor model. force_n,v_out (static "
+        "table) fits r0, pi, kn; t_s,force_n,v_out (time series) also ms, bs. ks, "
+        "geometry and circuit stay fixed (not identifiable from V_out alone).",
+    )
+    p.add_argument("data", help="CSV: force_n,v_out or t_s,force_n,v_out")
+    p.add_argument("--sensor", default=None, help="base preset name or .toml")
+    p.add_argument("--free", help="comma-separated fields to fit (default by data)")
+    p.add_argument("--out", metavar="TOML", help="write the fitted preset (new file)")
+    p.add_argument("--plot", metavar="PNG", help="data against model (new file)")
+    p.add_argument("--json", metavar="FILE", help="write the results (new file)")
+    p.set_defaults(func=_fit)
+
+
+def _err(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _new(path: str | None, what: str) -> None:
+    if path and Path(path).exists():
+        raise FileExistsError(f"{what} {path!r} already exists; choose a new name")
+
+
+def sensor_params(spec: str | None):
+    """A preset name or a .toml file (khr3hv.fit.load_sensor_toml)."""
+    from khr3hv.sensor import SensorParams, preset
+
+    if spec is None:
+        return SensorParams()
+    if spec.endswith(".toml"):
+        from khr3hv.fit import load_sensor_toml
+
+        return load_sensor_toml(spec)
+    return preset(spec)
+
+
+def _rerun_sink(target: str):
+    import rerun as rr
+
+    rec = rr.RecordingStream("khr3hv_record")
+    if target == "spawn":
+        rec.spawn()
+    elif target == "connect":
+        rec.connect_grpc()
+    elif target.endswith(".rrd"):
+        _new(target, "Rerun file")
+        rec.save(target)
+    else:
+        raise ValueError(f"--rerun {target!r}: allowed 'spawn', 'connect', FILE.rrd")
+
+    def on_row(t: float, vl: float, vr: float) -> None:
+        rec.set_time("time", duration=t)
+        rec.log("analyzer/V_L", rr.Scalars(vl))
+        rec.log("analyzer/V_R", rr.Scalars(vr))
+
+    return rec, on_row
+
+
+def _record(args) -> int:
+    from khr3hv import analyzer
+
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and args.duration > 0
+    ):
+        return _err(f"--duration = {args.duration}: must be > 0 s")
+    try:
+        _new(args.out, "output file")
+        rec, on_row = _rerun_sink(args.rerun) if args.rerun else (None, None)
+        print(
+            f"recording {args.port} at {args.baud} baud into {args.out} "
+            "(Ctrl-C to stop)",
+            file=sys.stderr,
+        )
+        stats = analyzer.RecordStats()
+        try:
+            stats = analyzer.record(
+                args.port,
+                args.out,
+                baud=args.baud,
+                duration=args.duration,
+                on_row=on_row,
+            )
+        except KeyboardInterrupt:
+            stats.error = None
+            print("stopped", file=sys.stderr)
+        finally:
+            if rec is not None:
+                rec.flush()
+    except (OSError, ValueError) as e:
+        return _err(str(e))
+    print(
+        f"{stats.rows} rows written to {args.out}; {stats.malformed} malformed "
+        "lines skipped",
+        file=sys.stderr,
+    )
+    for ex in stats.examples:
+        print(f"  malformed: {ex!r}", file=sys.stderr)
+    if stats.disconnected:
+        print(
+            f"error: {stats.error}; the {stats.rows} rows so far are kept",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _analyze(args) -> int:
+    from khr3hv import analyzer
+
+    try:
+        _new(args.plot, "plot file")
+        _new(args.json, "summary file")
+        params = sensor_params(args.sensor)
+        items = []
+        for path in [args.log] + ([args.compare] if args.compare else []):
+            log = analyzer.load(path)
+            an = analyzer.analyze(
+                log, v_contact=args.v_contact, v_ref=args.v_ref, params=params
+            )
+            items.append((log, an))
+    except (OSError, ValueError) as e:
+        return _err(str(e))
+    out = {}
+    for log, an in items:
+        s = an.summary()
+        out[log.label] = s
+        print(
+            f"{log.label}: {len(log.t)} samples over {log.t[-1]:.2f} s; "
+            f"v_contact {an.v_contact.round(4).tolist()} V, v_ref {an.v_ref} V"
+        )
+        for k, v in s.items():
+            print(f"  {k:28s} {v:.4g}" if isinstance(v, float) else f"  {k:28s} {v}")
+        if "metrics" in log.meta:
+            m = log.meta["metrics"]
+            print(
+                f"  (simulation summary: steps {m.get('steps')}, mean_step_s "
+                f"{m.get('mean_step_s'):.4g}, mean_transit_delay_s "
+                f"{m.get('mean_transit_delay_s'):.4g})"
+            )
+    if args.json:
+        with open(args.json, "x") as f:
+            json.dump(out, f, indent=1, default=float)
+    if args.plot:
+        analyzer.plot(items, args.plot)
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def _fit(args) -> int:
+    from khr3hv import fit
+
+    try:
+        for p, what in ((args.out, "preset"), (args.plot, "plot"), (args.json, "json")):
+            _new(p, f"{what} file")
+        base = sensor_params(args.sensor)
+        data = fit.load_data(args.data)
+        free = tuple(s.strip() for s in args.free.split(",")) if args.free else None
+        res = fit.fit(data, base, free)
+    except (OSError, ValueError) as e:
+        return _err(str(e))
+    print(res.report())
+    if args.out:
+        fit.write_sensor_toml(
+            res.params,
+            args.out,
+            [
+                f"khr3hv fit of {Path(args.data).name} ({res.kind}): "
+                + ", ".join(
+                    f"{k} = {res.values[k]:.5g} +- {res.stderr[k]:.2g}"
+                    for k in res.free
+                ),
+                f"residual rms {res.rms * 1e3:.3f} mV; ks, geometry, circuit fixed",
+            ],
+        )
+        print(f"preset: {args.out}")
+    if args.plot:
+        fit.plot(res, data, args.plot)
+        print(f"plot: {args.plot}")
+    if args.json:
+        with open(args.json, "x") as f:
+            json.dump(
+                {
+                    "kind": res.kind,
+                    "values": res.values,
+                    "stderr": res.stderr,
+                    "rms_v": res.rms,
+                    "condition": res.condition,
+                    "n": res.n,
+                },
+                f,
+                indent=1,
+            )
+    return 0

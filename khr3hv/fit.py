@@ -1,0 +1,368 @@
+"""Calibration: fit the FlexiForce model (khr3hv.sensor) to measured data by
+bounded least squares, and read/write sensor presets as TOML.
+
+Identifiability. The static V_out(F) depends on ks, kn, pi (and geometry)
+only through combinations: scaling ks by s, kn by s^3 and pi by s changes z
+by 1/s and pi*sigma by a relative O(z/L) ~ 1e-4 only, and with ms and bs
+also scaled by s eq. (1) is exactly invariant. So ks is held fixed (at the
+base preset's value; geometry and circuit are fixed too) and the fit frees
+
+- static data (force_n, v_out): r0, pi, kn (STATIC_FREE);
+- a time series (t_s, force_n, v_out): those and ms, bs (DYNAMIC_FREE).
+
+A fitted pi or kn is therefore only meaningful together with its ks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from khr3hv.sensor import SensorParams, deflection, readout, steady_state
+
+STATIC_FREE = ("r0", "pi", "kn")
+DYNAMIC_FREE = ("r0", "pi", "kn", "ms", "bs")
+# bounds of each fittable field
+BOUNDS: dict[str, tuple[float, float]] = {
+    "r0": (1e3, 1e9),
+    "pi": (0.0, 1e-4),
+    "kn": (0.0, 1e22),
+    "ks": (1e3, 1e10),
+    "ms": (1e-9, 1.0),
+    "bs": (0.0, 1e5),
+    "rm": (1.0, 1e8),
+    "rmin": (1.0, 1e6),
+}
+
+
+# ---------------------------------------------------------------- data
+
+
+@dataclass
+class FitData:
+    """kind "static" (force [N] -> v [V]) or "dynamic" (t [s], force, v)."""
+
+    kind: str
+    force: np.ndarray
+    v: np.ndarray
+    t: np.ndarray | None = None
+    comments: tuple[str, ...] = ()
+
+
+def load_data(path: str | os.PathLike) -> FitData:
+    """A CSV with header force_n,v_out (static table) or t_s,force_n,v_out
+    (time series); lines starting with # are comments."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no such file: {str(path)!r}")
+    header, rows, comments = None, [], []
+    with open(path, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                comments.append(s)
+                continue
+            if header is None:
+                header = tuple(x.strip() for x in s.split(","))
+                if header not in (("force_n", "v_out"), ("t_s", "force_n", "v_out")):
+                    raise ValueError(
+                        f"{path.name}: line {n}: header {s!r}; expected "
+                        "'force_n,v_out' or 't_s,force_n,v_out'"
+                    )
+                continue
+            try:
+                r = [float(x) for x in s.split(",")]
+            except ValueError:
+                r = []
+            if len(r) != len(header) or not all(map(math.isfinite, r)):
+                raise ValueError(f"{path.name}: line {n}: malformed row {s!r}")
+            rows.append(r)
+    if header is None:
+        raise ValueError(f"{path.name}: no header line")
+    a = np.array(rows, float).reshape(-1, len(header))
+    if len(header) == 2:
+        data = FitData("static", a[:, 0], a[:, 1], comments=tuple(comments))
+    else:
+        if np.any(np.diff(a[:, 0]) <= 0):
+            raise ValueError(f"{path.name}: column t_s must increase")
+        data = FitData("dynamic", a[:, 1], a[:, 2], a[:, 0], tuple(comments))
+    if np.any(data.force < 0):
+        raise ValueError(f"{path.name}: column force_n must be >= 0 N")
+    return data
+
+
+# ---------------------------------------------------------------- models
+
+
+def model_static(params: SensorParams, force) -> np.ndarray:
+    """V_out at rest under each force [N]."""
+    return steady_state(params, force)["V_out"]
+
+
+def model_dynamic(params: SensorParams, t, force) -> np.ndarray:
+    """V_out(t) of eq. (1) from rest at t[0], force linear between samples:
+    classic RK4 with sub-steps of at most 0.05 / omega (omega from the
+    stiffness at the largest static deflection)."""
+    t = np.asarray(t, float)
+    force = np.asarray(force, float)
+    p = params
+    ms, bs, ks, kn = p.ms, p.bs, p.ks, p.kn
+    zmax = float(deflection(p, max(force.max(), 0.0)))
+    omega = math.sqrt((ks + 3 * kn * zmax * zmax) / ms) + bs / ms
+    z = np.zeros(len(t))
+    zi = vi = 0.0
+    for i in range(1, len(t)):
+        dt = t[i] - t[i - 1]
+        n = max(1, math.ceil(omega * dt / 0.05))
+        h = dt / n
+        f0, df = force[i - 1], (force[i] - force[i - 1]) / n
+        for k in range(n):
+            fa, fm, fb = f0 + k * df, f0 + (k + 0.5) * df, f0 + (k + 1) * df
+            a1 = (fa - bs * vi - ks * zi - kn * zi**3) / ms
+            z2, v2 = zi + 0.5 * h * vi, vi + 0.5 * h * a1
+            a2 = (fm - bs * v2 - ks * z2 - kn * z2**3) / ms
+            z3, v3 = zi + 0.5 * h * v2, vi + 0.5 * h * a2
+            a3 = (fm - bs * v3 - ks * z3 - kn * z3**3) / ms
+            z4, v4 = zi + h * v3, vi + h * a3
+            a4 = (fb - bs * v4 - ks * z4 - kn * z4**3) / ms
+            zi += h / 6 * (vi + 2 * v2 + 2 * v3 + v4)
+            vi += h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        z[i] = zi
+    return readout(p, z)["V_out"]
+
+
+def predict(params: SensorParams, data: FitData) -> np.ndarray:
+    if data.kind == "static":
+        return model_static(params, data.force)
+    return model_dynamic(params, data.t, data.force)
+
+
+# ---------------------------------------------------------------- fit
+
+
+@dataclass
+class FitResult:
+    """The fitted params; per free field its value and standard error (from
+    the Jacobian: s^2 (J^T J)^-1, s^2 = SSR / (n - p)); residuals [V] and
+    their RMS; the correlation matrix and the condition number of the
+    column-scaled Jacobian (large: not identifiable)."""
+
+    params: SensorParams
+    base: SensorParams
+    kind: str
+    free: tuple[str, ...]
+    values: dict[str, float]
+    stderr: dict[str, float]
+    residuals: np.ndarray
+    rms: float
+    correlation: np.ndarray
+    condition: float
+    n: int
+    message: str
+
+    def report(self) -> str:
+        lines = [
+            f"{self.kind} fit of {', '.join(self.free)} on {self.n} points "
+            f"(ks = {self.params.ks:.4g} N/m, geometry and circuit fixed)",
+            f"{'field':>6}  {'value':>12}  {'std err':>10}  {'rel':>7}  base",
+        ]
+        for k in self.free:
+            v, e = self.values[k], self.stderr[k]
+            rel = e / abs(v) if v else math.inf
+            lines.append(
+                f"{k:>6}  {v:12.5g}  {e:10.3g}  {rel:7.2%}  {getattr(self.base, k):.5g}"
+            )
+        r = self.residuals
+        lines.append(
+            f"residuals: rms {self.rms * 1e3:.3f} mV, max |r| "
+            f"{np.abs(r).max() * 1e3:.3f} mV; Jacobian condition {self.condition:.3g}"
+        )
+        return "\n".join(lines)
+
+
+def fit(
+    data: FitData,
+    base: SensorParams | None = None,
+    free: tuple[str, ...] | None = None,
+) -> FitResult:
+    """Fit the `free` fields of `base` (default preset) to data, starting at
+    base and bounded by BOUNDS."""
+    from scipy.optimize import least_squares
+
+    base = base or SensorParams()
+    free = tuple(free or (STATIC_FREE if data.kind == "static" else DYNAMIC_FREE))
+    bad = [k for k in free if k not in BOUNDS]
+    if bad:
+        raise ValueError(f"cannot fit {bad}; fittable fields: {sorted(BOUNDS)}")
+    if data.kind == "static" and {"ms", "bs"} & set(free):
+        raise ValueError("ms and bs need a time series (t_s,force_n,v_out)")
+    if len(set(free)) != len(free) or not free:
+        raise ValueError(f"free = {free}: give distinct fields")
+    n, p = len(data.v), len(free)
+    if n <= p:
+        raise ValueError(f"{n} data points for {p} free fields: need more than {p}")
+    scale = np.array([getattr(base, k) or BOUNDS[k][1] * 1e-3 for k in free])
+    lo = np.array([BOUNDS[k][0] for k in free]) / scale
+    hi = np.array([BOUNDS[k][1] for k in free]) / scale
+    x0 = np.clip(np.array([getattr(base, k) for k in free]) / scale, lo, hi)
+
+    def params_of(x):
+        return base.replace(
+            **{k: float(v * s) for k, v, s in zip(free, x, scale, strict=True)}
+        )
+
+    def resid(x):
+        return predict(params_of(x), data) - data.v
+
+    sol = least_squares(
+        resid,
+        x0,
+        bounds=(lo, hi),
+        method="trf",
+        x_scale="jac",
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        diff_step=1e-6,
+    )
+    fitted = params_of(sol.x)
+    r = sol.fun
+    J = sol.jac * (1 / scale)[None, :]  # d resid / d field
+    dof = max(n - p, 1)
+    s2 = float(r @ r) / dof
+    norms = np.linalg.norm(J, axis=0)
+    norms[norms == 0] = 1.0
+    Jn = J / norms
+    try:
+        cov_n = np.linalg.inv(Jn.T @ Jn)
+        cov = cov_n / np.outer(norms, norms) * s2
+        se = np.sqrt(np.clip(np.diag(cov), 0, None))
+        d = np.sqrt(np.clip(np.diag(cov_n), 1e-300, None))
+        corr = cov_n / np.outer(d, d)
+    except np.linalg.LinAlgError:
+        se = np.full(p, np.inf)
+        corr = np.full((p, p), np.nan)
+    sv = np.linalg.svd(Jn, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    return FitResult(
+        params=fitted,
+        base=base,
+        kind=data.kind,
+        free=free,
+        values={k: getattr(fitted, k) for k in free},
+        stderr=dict(zip(free, map(float, se), strict=True)),
+        residuals=r,
+        rms=float(np.sqrt(np.mean(r * r))),
+        correlation=corr,
+        condition=cond,
+        n=n,
+        message=str(sol.message),
+    )
+
+
+# ---------------------------------------------------------------- presets
+
+
+def to_toml(params: SensorParams, comments: list[str] | tuple[str, ...] = ()) -> str:
+    """Every SensorParams field as a flat TOML table."""
+    lines = [f"# {c}" for c in comments]
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        lines.append(f'{f.name} = "{v}"' if isinstance(v, str) else f"{f.name} = {v!r}")
+    return "\n".join(lines) + "\n"
+
+
+def write_sensor_toml(
+    params: SensorParams, path: str | os.PathLike, comments=()
+) -> Path:
+    """Write a sensor preset; an existing file is never overwritten."""
+    path = Path(path)
+    text = to_toml(params, comments)
+    try:
+        with open(path, "x", encoding="utf-8") as f:
+            f.write(text)
+    except FileExistsError:
+        raise FileExistsError(
+            f"preset file {str(path)!r} already exists; choose a new name"
+        ) from None
+    return path
+
+
+def load_sensor_toml(path: str | os.PathLike) -> SensorParams:
+    """A sensor preset from TOML: SensorParams fields at the top level or in
+    a [sensor] table, optionally `base = "<preset name>"` for the fields not
+    given (default: the default preset). Unknown fields and bad values fail
+    naming the field."""
+    from khr3hv.sensor import DEFAULT_PRESET, preset
+
+    path = Path(path)
+    with open(path, "rb") as f:
+        try:
+            doc = tomllib.load(f)
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(f"{path.name}: not valid TOML: {e}") from None
+    table = doc.get("sensor", doc)
+    if not isinstance(table, dict):
+        raise ValueError(f"{path.name}: [sensor] must be a table")
+    table = dict(table)
+    base = table.pop("base", DEFAULT_PRESET)
+    try:
+        return preset(base).replace(**table)
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"{path.name}: {e}") from None
+
+
+# ---------------------------------------------------------------- plot
+
+
+def plot(result: FitResult, data: FitData, path: str | os.PathLike) -> Path:
+    """Data against the fitted model (the paper's Fig. 3a for a static
+    table; V_out(t) with the force for a time series), residuals below."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, axr) = plt.subplots(
+        2, 1, figsize=(6.5, 5.5), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
+    )
+    if data.kind == "static":
+        x, xl = data.force, "force [N]"
+        f = np.linspace(0, max(data.force.max(), 1e-3), 300)
+        ax.plot(f, model_static(result.params, f), "C1", label="fitted model")
+        ax.plot(f, model_static(result.base, f), "C2--", lw=1, label="base preset")
+        ax.plot(x, data.v, "k.", ms=4, label="data")
+    else:
+        x, xl = data.t * 1e6, "time [us]"
+        ax.plot(x, data.v, "k.", ms=2, label="data")
+        ax.plot(x, predict(result.params, data), "C1", label="fitted model")
+        axf = ax.twinx()
+        axf.plot(x, data.force, "C7", lw=0.8)
+        axf.set_ylabel("force [N]", color="C7")
+    ax.set_ylabel("V_out [V]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(
+        ", ".join(
+            f"{k} = {result.values[k]:.3g} ± {result.stderr[k]:.2g}"
+            for k in result.free
+        ),
+        fontsize=8,
+    )
+    axr.plot(x, result.residuals * 1e3, "k.", ms=3)
+    axr.axhline(0, color="C1", lw=0.8)
+    axr.set_ylabel("resid. [mV]")
+    axr.set_xlabel(xl)
+    fig.tight_layout()
+    path = Path(path)
+    with open(path, "xb") as fh:
+        fig.savefig(fh, dpi=110, format=path.suffix.lstrip(".") or "png")
+    plt.close(fig)
+    return path

@@ -1,0 +1,258 @@
+"""Analyzer: serial reader on a pseudo-terminal, CSV writer, log loading and
+event detection on traces with known events."""
+
+import os
+import threading
+import time
+import tty
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from khr3hv import analyzer
+from khr3hv.episode import CONTACT_FORCE, MIN_AIR_TIME
+
+FIXTURE = Path(__file__).parent / "fixtures" / "analyzer_stream.csv"
+EXAMPLES = Path(__file__).parents[1] / "examples" / "data"
+
+
+def _fixture_rows():
+    lines = FIXTURE.read_text().splitlines()
+    return lines, [tuple(map(int, s.split(","))) for s in lines[2:]]
+
+
+def test_fixture_is_the_firmware_format():
+    lines, rows = _fixture_rows()
+    assert lines[0].startswith(analyzer.BANNER)
+    assert analyzer.parse_banner(lines[0])["rate_hz"] == 100
+    assert lines[1] == analyzer.HEADER
+    assert len(rows) == 120 and all(analyzer.parse_row(s) for s in lines[2:])
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        "",
+        "1,2",
+        "1,2,3,4",
+        "a,b,c",
+        "1,2,1024",
+        "-1,2,3",
+        "1,-2,3",
+        "1.5,2,3",
+        str(1 << 32) + ",1,1",
+    ],
+)
+def test_parse_row_rejects(line):
+    assert analyzer.parse_row(line) is None
+
+
+def _play(master, chunks, *, close=True, delay=0.002):
+    def run():
+        time.sleep(0.3)  # pyserial flushes the input when it opens the port
+        for c in chunks:
+            os.write(master, c)
+            time.sleep(delay)
+        time.sleep(0.3)
+        if close:
+            os.close(master)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def _pty():
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    return master, slave, os.ttyname(slave)
+
+
+def test_record_normal_stream(tmp_path):
+    lines, rows = _fixture_rows()
+    master, slave, name = _pty()
+    th = _play(master, [(s + "\r\n").encode() for s in lines], close=False)
+    out = tmp_path / "rec.csv"
+    stats = analyzer.record(name, out, max_rows=len(rows), timeout=0.1)
+    th.join()
+    os.close(master)
+    os.close(slave)
+    assert stats.rows == len(rows) and stats.malformed == 0
+    assert not stats.disconnected and stats.banners[0]["adc_bits"] == 10
+    log = analyzer.load_csv(out)
+    assert np.array_equal(log.counts, np.array(rows)[:, 1:])
+    # the fixture crosses the micros() wrap: time still rises at 10 ms
+    np.testing.assert_allclose(np.diff(log.t), 0.01, atol=1e-9)
+
+
+def test_record_malformed_and_disconnect(tmp_path):
+    lines, rows = _fixture_rows()
+    garbage = [b"\xff\xfe\x00garbage\n", b"12,34\n", b"1,2,3,4\n", b"9,9,5000\n"]
+    chunks = [(s + "\n").encode() for s in lines[:52]]
+    chunks[10:10] = garbage
+    t_mid = str(int(chunks[29].split(b",")[0]) + 5000).encode()
+    chunks[30:30] = [t_mid[:4], t_mid[4:] + b",100,101\n"]  # split: kept
+    chunks.append(b"4294,1")  # cut off by the disconnect
+    master, slave, name = _pty()
+    os.close(slave)
+    th = _play(master, chunks)
+    out = tmp_path / "rec.csv"
+    got = []
+    stats = analyzer.record(name, out, timeout=0.05, on_row=lambda *a: got.append(a))
+    th.join()
+    assert stats.disconnected and "lost" in stats.error
+    assert stats.malformed == len(garbage) + 1
+    assert stats.rows == 51 == len(got)
+    log = analyzer.load_csv(out)  # data so far kept, file well-formed
+    assert len(log.t) == 51 and [100, 101] in log.counts.tolist()
+    np.testing.assert_allclose(got[0][1], rows[0][1] * 5.0 / 1024)
+
+
+def test_record_port_missing_keeps_no_file(tmp_path):
+    out = tmp_path / "rec.csv"
+    with pytest.raises(OSError, match="cannot open serial port"):
+        analyzer.record(str(tmp_path / "nope"), out)
+    assert not out.exists()
+
+
+def test_writer_never_truncates(tmp_path):
+    out = tmp_path / "old.csv"
+    out.write_text("precious\n")
+    with pytest.raises(FileExistsError, match="already exists"):
+        analyzer.LogWriter(out)
+    with pytest.raises(FileExistsError):
+        analyzer.record("/dev/null", out)
+    assert out.read_text() == "precious\n"
+
+
+def test_writer_flushes_each_line(tmp_path):
+    out = tmp_path / "w.csv"
+    w = analyzer.LogWriter(out)
+    w.comment("khr3hv-analyzer 1")
+    w.row(1, 2, 3)
+    assert out.read_text().splitlines() == [
+        "# khr3hv-analyzer 1",
+        analyzer.HEADER,
+        "1,2,3",
+    ]
+    w.close()
+
+
+def test_load_csv_errors(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("t_us,adc_l,adc_r\n100,1,1\n50000,1,1\n40000,1,1\n")
+    with pytest.raises(ValueError, match="line 4: time does not increase"):
+        analyzer.load_csv(p)
+    p.write_text("t_us,adc_l,adc_r\n100,1,1\nxx\n")
+    with pytest.raises(ValueError, match="line 3: malformed"):
+        analyzer.load_csv(p)
+    p.write_text("time,a,b\n1,1,1\n")
+    with pytest.raises(ValueError, match="header"):
+        analyzer.load_csv(p)
+
+
+def _trace(period=0.01, dur=4.0, *, steps, v0=0.455, v_stance=0.85, ramp=0.08):
+    """One foot: in contact at the start, then for each (lift, land) a swing;
+    after landing V ramps linearly from v0 to v_stance over `ramp` s."""
+    t = np.arange(0, dur, period)
+    v = np.full_like(t, v_stance)
+    for lift, land in steps:
+        v[(t >= lift) & (t < land)] = v0
+        after = (t >= land) & (t < land + ramp)
+        v[after] = v0 + 0.01 + (v_stance - v0 - 0.01) * (t[after] - land) / ramp
+    return t, v
+
+
+def test_events_known_delays():
+    vc, vr = analyzer.contact_threshold(), 0.75
+    steps = [(0.5, 1.0), (2.0, 2.6), (3.3, 3.32)]  # last: too short in the air
+    t, v = _trace(steps=steps)
+    f = analyzer.detect_foot(t, v, v_contact=vc, v_ref=vr)
+    np.testing.assert_allclose(f.steps, [1.0, 2.6])
+    # 0.465 + 0.385 (t - land) / 0.08 > 0.75 from t - land > 0.0592: 0.06
+    np.testing.assert_allclose(f.delays, [0.06, 0.06], atol=1e-9)
+    assert len(f.contacts) == 4 and np.isnan(f.contacts[-1][1])
+    # 90 % level 0.8106 V from t - land > 0.0718; stance ends one sample
+    # before lift-off
+    np.testing.assert_allclose(f.loading, [0.08, 0.08], atol=1e-9)
+    np.testing.assert_allclose(f.unloading, [0.01, 0.01], atol=1e-9)
+
+
+def test_events_lift_before_vref_and_min_air():
+    vc = analyzer.contact_threshold()
+    t = np.arange(0, 2, 0.01)
+    v = np.full_like(t, 0.85)
+    v[(t >= 0.2) & (t < 0.5)] = 0.45
+    v[(t >= 0.5) & (t < 0.6)] = 0.6  # lands, never reaches V_REF, lifts
+    v[(t >= 0.6) & (t < 0.6 + MIN_AIR_TIME - 0.01)] = 0.45  # 20 ms: no step
+    f = analyzer.detect_foot(t, v, v_contact=vc, v_ref=0.75)
+    np.testing.assert_allclose(f.steps, [0.5])
+    assert np.isnan(f.delays).all()
+    # exactly MIN_AIR_TIME out of contact is a step (as episode's tick count)
+    v2 = np.full_like(t, 0.85)
+    v2[(t >= 0.2) & (t < 0.2 + MIN_AIR_TIME - 1e-9)] = 0.45
+    f2 = analyzer.detect_foot(t, v2, v_contact=vc, v_ref=0.75)
+    np.testing.assert_allclose(f2.steps, [0.23]) and np.testing.assert_allclose(
+        f2.delays, [0.0]
+    )
+
+
+def test_contact_threshold_matches_episode_force():
+    from khr3hv.sensor import SensorParams, steady_state
+
+    p = SensorParams()
+    vc = analyzer.contact_threshold(p)
+    assert vc == pytest.approx(float(steady_state(p, CONTACT_FORCE)["V_out"]))
+    assert float(steady_state(p, 0.0)["V_out"]) < vc
+
+
+def test_analyze_summary_and_bad_thresholds():
+    t, vl = _trace(steps=[(0.5, 1.0), (2.0, 2.6)])
+    _, vr = _trace(steps=[(1.4, 1.8), (3.0, 3.5)])
+    log = analyzer.Log(t=t, v=np.stack([vl, vr], 1))
+    s = analyzer.analyze(log, v_ref=0.75).summary()
+    assert s["steps"] == 4 and s["steps_l"] == 2 and s["steps_r"] == 2
+    assert s["mean_step_s"] == pytest.approx((3.5 - 1.0) / 3)
+    assert s["mean_transit_delay_s"] == pytest.approx(0.06)
+    with pytest.raises(ValueError, match="below v_ref"):
+        analyzer.analyze(log, v_contact=0.8, v_ref=0.75)
+
+
+def test_example_walk_and_fig(tmp_path):
+    log = analyzer.load(EXAMPLES / "analyzer_walk_synthetic.csv")
+    assert log.v.shape == (1000, 2) and log.lsb == pytest.approx(5 / 1024)
+    an = analyzer.analyze(log)
+    assert an.v_contact[0] == pytest.approx(0.455 + 2 * 5 / 1024, abs=1e-3)
+    assert an.summary()["steps"] > 0
+    png = analyzer.plot([(log, an), (log, an)], tmp_path / "f.png")
+    assert png.stat().st_size > 10_000
+    with pytest.raises(FileExistsError):
+        analyzer.plot([(log, an)], png)
+
+
+def test_cli_analyze_compare_npz(tmp_path):
+    from khr3hv import cli, episode
+
+    r = episode.run(episode.EpisodeConfig(duration=3.0), seeds=[0], trace=True)
+    npz = analyzer.save_trace(r, tmp_path / "sim.npz")
+    with pytest.raises(FileExistsError):
+        analyzer.save_trace(r, npz)
+    sim = analyzer.load(npz)
+    np.testing.assert_allclose(sim.v, r.trace["adc_counts"][:, 0] * 5 / 1024)
+    assert sim.meta["metrics"]["steps"] == r.metrics["steps"][0]
+    out = tmp_path / "a.json"
+    rc = cli.main(
+        [
+            "analyze",
+            str(EXAMPLES / "analyzer_walk_synthetic.csv"),
+            "--compare",
+            str(npz),
+            "--json",
+            str(out),
+            "--plot",
+            str(tmp_path / "a.png"),
+        ]
+    )
+    assert rc == 0 and out.exists() and (tmp_path / "a.png").exists()
+    assert cli.main(["analyze", str(tmp_path / "missing.csv")]) == 2

@@ -1,0 +1,124 @@
+"""Calibration: the fit recovers known parameters within its uncertainties,
+identifiability is reported, presets round-trip through TOML."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from khr3hv import fit
+from khr3hv.sensor import SensorParams, preset
+
+EXAMPLES = Path(__file__).parents[1] / "examples" / "data"
+
+
+def _truth(path):
+    line = next(s for s in path.read_text().splitlines() if s.startswith("# truth"))
+    return {k: float(v) for k, v in (kv.split("=") for kv in line.split()[2:])}
+
+
+def test_static_fit_recovers_known_params():
+    truth = SensorParams(r0=2.0e6, pi=1.2e-6, kn=3e17)
+    force = np.repeat(np.linspace(0, 20, 21), 2)
+    rng = np.random.default_rng(3)
+    v = fit.model_static(truth, force) + rng.normal(0, 2e-3, force.shape)
+    res = fit.fit(fit.FitData("static", force, v))
+    assert res.free == fit.STATIC_FREE
+    for k in res.free:
+        assert abs(res.values[k] - getattr(truth, k)) < 4 * res.stderr[k], k
+    assert res.rms == pytest.approx(2e-3, rel=0.3)
+    assert res.params.ks == SensorParams().ks  # held fixed
+    assert res.condition < 1e3
+
+
+def test_static_with_ks_free_is_not_identifiable():
+    force = np.linspace(0, 20, 21)
+    v = fit.model_static(SensorParams(), force)
+    res = fit.fit(
+        fit.FitData("static", force, v + 1e-3 * np.sin(force)),
+        free=("r0", "pi", "kn", "ks"),
+    )
+    assert res.condition > 1e5
+    assert res.stderr["ks"] > res.values["ks"]  # uncertainty above 100 %
+
+
+@pytest.mark.parametrize(
+    "name", ["fit_static_synthetic.csv", "fit_dynamic_synthetic.csv"]
+)
+def test_shipped_examples_recover_their_truth(name):
+    path = EXAMPLES / name
+    text = path.read_text()
+    assert "SYNTHETIC" in text.splitlines()[0]
+    data = fit.load_data(path)
+    res = fit.fit(data)
+    truth = _truth(path)
+    assert set(res.free) == set(truth)
+    for k, v in truth.items():
+        assert abs(res.values[k] - v) < 3 * res.stderr[k], (k, res.values[k], v)
+
+
+def test_dynamic_model_matches_statics_at_rest():
+    p = SensorParams(ms=1e-4, bs=5.0)
+    t = np.arange(0, 2000) * 1e-6
+    force = np.where(t > 1e-4, 8.0, 0.0)
+    v = fit.model_dynamic(p, t, force)
+    assert v[-1] == pytest.approx(float(fit.model_static(p, 8.0)), abs=1e-6)
+    assert v.max() > v[-1] + 1e-3  # underdamped: overshoot
+
+
+def test_toml_round_trip_and_errors(tmp_path):
+    p = SensorParams(r0=1.5e6, pi=1.3e-6, kn=2e17, circuit="inverting")
+    path = fit.write_sensor_toml(p, tmp_path / "s.toml", ["fitted"])
+    assert fit.load_sensor_toml(path) == p
+    with pytest.raises(FileExistsError):
+        fit.write_sensor_toml(p, path)
+    (tmp_path / "b.toml").write_text('base = "a201-khr3hv-inverting"\npi = 1e-6\n')
+    q = fit.load_sensor_toml(tmp_path / "b.toml")
+    assert q == preset("a201-khr3hv-inverting").replace(pi=1e-6)
+    (tmp_path / "c.toml").write_text("[sensor]\nbogus = 1\n")
+    with pytest.raises(ValueError, match="c.toml.*bogus"):
+        fit.load_sensor_toml(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text("r0 = -5.0\n")
+    with pytest.raises(ValueError, match="'r0'.*allowed"):
+        fit.load_sensor_toml(tmp_path / "d.toml")
+
+
+def test_bad_inputs(tmp_path):
+    d = fit.FitData("static", np.array([0.0, 1.0]), np.array([0.4, 0.5]))
+    with pytest.raises(ValueError, match="need more than 3"):
+        fit.fit(d)
+    with pytest.raises(ValueError, match="time series"):
+        fit.fit(d, free=("ms",))
+    with pytest.raises(ValueError, match="fittable"):
+        fit.fit(d, free=("young",))
+    p = tmp_path / "x.csv"
+    p.write_text("f,v\n1,2\n")
+    with pytest.raises(ValueError, match="header"):
+        fit.load_data(p)
+    p.write_text("force_n,v_out\n-1,0.5\n")
+    with pytest.raises(ValueError, match="force_n must be >= 0"):
+        fit.load_data(p)
+
+
+def test_cli_fit_writes_preset_and_plot(tmp_path, capsys):
+    from khr3hv import cli
+
+    out, png = tmp_path / "p.toml", tmp_path / "p.png"
+    rc = cli.main(
+        [
+            "fit",
+            str(EXAMPLES / "fit_static_synthetic.csv"),
+            "--out",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
+    assert rc == 0 and png.stat().st_size > 10_000
+    assert "std err" in capsys.readouterr().out
+    got = fit.load_sensor_toml(out)
+    assert got.r0 == pytest.approx(1.5e6, rel=0.01)
+    assert (
+        cli.main(["fit", str(EXAMPLES / "fit_static_synthetic.csv"), "--out", str(out)])
+        == 2
+    )  # never overwrites
