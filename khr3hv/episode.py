@@ -311,7 +311,6 @@ class _Metrics:
         lift = ~contact & self.was_contact
         self.z_off[lift] = foot_z[lift]
         self.z_max[lift] = foot_z[lift]
-        self.pending[lift] = np.nan
         self.z_max = np.where(~contact, np.maximum(self.z_max, foot_z), self.z_max)
         land = contact & ~self.was_contact
         step = (
@@ -328,6 +327,8 @@ class _Metrics:
             self.delays[i].append(t - self.pending[i, j])
             self.pending[i, j] = np.nan
         self.air = np.where(contact, 0, self.air + 1)
+        # a real lift (not a landing bounce) ends the wait for V_REF
+        self.pending[self.air >= self.min_air] = np.nan
         self.was_contact = contact
 
     def finish(self, x_start, x_end) -> dict[str, np.ndarray]:
