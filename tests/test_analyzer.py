@@ -256,3 +256,18 @@ def test_cli_analyze_compare_npz(tmp_path):
     )
     assert rc == 0 and out.exists() and (tmp_path / "a.png").exists()
     assert cli.main(["analyze", str(tmp_path / "missing.csv")]) == 2
+
+
+def test_compare_with_rrd_recording(tmp_path):
+    from khr3hv import cli
+
+    out = tmp_path / "run"
+    argv = ["run", "--duration", "2.0", "--terrain", "smooth-soft", "--quiet",
+            "--no-plots", "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    log = analyzer.load(out / "recording.rrd")
+    assert log.v.shape == (200, 2) and log.lsb == pytest.approx(5 / 1024)
+    assert np.all(np.diff(log.t) > 0) and "metrics" in log.meta
+    rc = cli.main(["analyze", str(EXAMPLES / "analyzer_walk_synthetic.csv"),
+                   "--compare", str(out / "recording.rrd")])  # fmt: skip
+    assert rc == 0
