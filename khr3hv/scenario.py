@@ -189,10 +189,26 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     sd = _table(toml.get("sensor", {}), "sensor", where)
     _unknown(sd, ("preset", "pads"), "sensor", where)
     s_preset = opts.get("sensor", sd.get("preset", sensor.DEFAULT_PRESET))
-    if s_preset not in sensor.PRESETS:
-        src = "--sensor" if "sensor" in opts else f"{where}[sensor] preset"
+    src = "--sensor" if "sensor" in opts else f"{where}[sensor] preset"
+    if str(s_preset).endswith(".toml"):
+        # a fitted preset (khr3hv fit --out), relative to the scenario file
+        from khr3hv.fit import load_sensor_toml
+
+        path = Path(s_preset)
+        if "sensor" not in opts and not path.is_absolute():
+            path = Path(base_dir) / path
+        try:
+            s_params = load_sensor_toml(path)
+        except OSError as e:
+            raise ScenarioError(f"{src} = {s_preset!r}: {e.strerror}") from None
+        except ValueError as e:
+            raise ScenarioError(f"{src}: {e}") from None
+    elif s_preset in sensor.PRESETS:
+        s_params = sensor.preset(s_preset)
+    else:
         raise ScenarioError(
-            f"{src} = {s_preset!r} is unknown: must be one of {sorted(sensor.PRESETS)}"
+            f"{src} = {s_preset!r} is unknown: must be one of "
+            f"{sorted(sensor.PRESETS)} or a sensor .toml file"
         )
     pads = opts.get("pads", sd.get("pads", "single"))
     if pads not in ("single", "quad"):
@@ -245,7 +261,7 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
             controller=cname,
             controller_config=ccfg,
             adc=adc,
-            sensor=s_preset,
+            sensor=s_params,
             pads=pads,
             **run,
         )
@@ -258,7 +274,11 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     resolved = {
         "name": name,
         "terrain": {"label": label, **_terrain_meta(cfg, terrain, seed)},
-        "sensor": {"preset": s_preset, "pads": pads},
+        "sensor": {
+            "preset": str(s_preset),
+            "pads": pads,
+            "params": dataclasses.asdict(s_params),
+        },
         "controller": {"name": cname, **dataclasses.asdict(ccfg)},
         "adc": dataclasses.asdict(adc),
         "run": {

@@ -192,3 +192,16 @@ def test_name_option_and_bad_name():
     for bad in ("", "a/b", ".hidden"):
         with pytest.raises(ScenarioError, match="--name"):
             resolve(name=bad)
+
+
+def test_fitted_sensor_toml_is_used(tmp_path):
+    (tmp_path / "mine.toml").write_text('[sensor]\nbase = "a201-khr3hv"\npi = 1.2e-6\n')
+    d = _toml(tmp_path, '[sensor]\npreset = "mine.toml"\n')
+    sc = resolve(d)
+    assert sc.config.sensor.pi == 1.2e-6
+    assert sc.resolved["sensor"]["params"]["pi"] == 1.2e-6
+    with pytest.raises(ScenarioError, match="--sensor"):
+        resolve(sensor=str(tmp_path / "absent.toml"))
+    (tmp_path / "bad.toml").write_text("[sensor]\npi = -1\n")
+    with pytest.raises(ScenarioError, match="'pi'"):
+        resolve(sensor=str(tmp_path / "bad.toml"))
