@@ -66,6 +66,7 @@ class Terrain:
     """
 
     kind: ClassVar[str] = "terrain"
+    seeded: ClassVar[bool] = False  # does the geometry depend on `seed`?
     stiffness: float | None = None
     damping: float = 0.0
     plate_mass: float | None = None
@@ -194,6 +195,7 @@ class Rough(Terrain):
     """
 
     kind: ClassVar[str] = "rough"
+    seeded: ClassVar[bool] = True
     amplitude: float = 0.002
     correlation_length: float = 0.03
     cell_size: float = 0.005
@@ -327,6 +329,7 @@ class Obstacles(Terrain):
     heights in `height` [m], none within `clear_radius` [m] of the origin."""
 
     kind: ClassVar[str] = "obstacles"
+    seeded: ClassVar[bool] = True
     count: int = 20
     size: tuple[float, float] = (0.02, 0.06)
     height: tuple[float, float] = (0.002, 0.008)

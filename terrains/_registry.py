@@ -97,7 +97,15 @@ def make_batch(
     terrains = [get(c) for c in configs]
     if not terrains:
         raise ValueError("configs = [] is out of range: must hold >= 1 terrain")
-    models = [build_model(t) for t in terrains]
+    # one build per distinct geometry and contact setting: the seed of an
+    # unseeded kind (flat, steps, slope, ...) changes nothing
+    cache: dict[str, mujoco.MjModel] = {}
+    models = []
+    for t in terrains:
+        key = repr(t if t.seeded else replace(t, seed=0))
+        if key not in cache:
+            cache[key] = build_model(t)
+        models.append(cache[key])
     base = models[0]
     batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
     diffs = _differing_fields(models)
@@ -122,6 +130,8 @@ def _differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
     ]
     out: set[str] = set()
     for m in models[1:]:
+        if m is base:
+            continue
         for n in names:
             a, b = getattr(base, n), getattr(m, n)
             if a.shape != b.shape:

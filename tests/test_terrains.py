@@ -270,6 +270,22 @@ def run_single(model, n):
     return d.qpos.copy()
 
 
+def test_batch_builds_each_distinct_ground_once():
+    built = []
+
+    def build(t):
+        built.append(t)
+        return block_scene(t, xy=(0.2, 0.045))
+
+    flat = T.preset("smooth-soft")
+    rough = T.Rough(seed=1, stiffness=5e3, damping=500.0, plate_mass=0.5)
+    T.make_batch(build, [T.replace(flat, seed=s) for s in range(6)], nthread=1)
+    assert len(built) == 1  # a flat ground's seed changes nothing
+    built.clear()
+    T.make_batch(build, [rough, rough, T.replace(rough, seed=2)], nthread=1)
+    assert len(built) == 2  # a rough one's does
+
+
 @pytest.mark.parametrize(
     "configs",
     [
