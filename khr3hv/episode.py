@@ -10,8 +10,11 @@ time; the metrics below use the simulator's state (docs/gait.md):
   for at least MIN_AIR_TIME), rises at least MIN_LIFT above its lift-off
   height, and touches down again.
 - step duration: time between successive completed-step touchdowns.
-- transit delay: from a completed step's touchdown to the first control tick
-  at which that foot's V_out exceeds V_REF (none if it lifts first).
+- transit delay: from a completed step's touchdown (the swing foot's first
+  ground contact) to the first control tick at which that foot's V_out
+  exceeds V_REF; bounces and short rocks off the ground in between do not
+  end it, a real lift-off of that foot (MIN_AIR_TIME and MIN_LIFT) before
+  the crossing does (no delay for that step).
 - forward progress: torso x travelled (at the fall, for a fallen robot).
 
 Physics runs at the model's 1 ms; the controller every ADC period (10 ms):
@@ -327,8 +330,10 @@ class _Metrics:
             self.delays[i].append(t - self.pending[i, j])
             self.pending[i, j] = np.nan
         self.air = np.where(contact, 0, self.air + 1)
-        # a real lift (not a landing bounce) ends the wait for V_REF
-        self.pending[self.air >= self.min_air] = np.nan
+        # only a real lift-off (as long and as high as a step's) ends the wait
+        # for V_REF; a landing bounce or a rock onto the other foot does not
+        lifted = (self.air >= self.min_air) & (self.z_max - self.z_off >= MIN_LIFT)
+        self.pending[lifted] = np.nan
         self.was_contact = contact
 
     def finish(self, x_start, x_end) -> dict[str, np.ndarray]:

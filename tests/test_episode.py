@@ -76,3 +76,50 @@ def test_bad_period():
     cfg = episode.EpisodeConfig(adc=ADCConfig(period=0.0105), duration=0.1)
     with pytest.raises(ValueError, match="multiple of the timestep"):
         episode.run(cfg)
+
+
+def _feed(force_v_z):
+    """Feed one foot's (f_press, V_out, foot z) per 10 ms tick through the
+    metrics (the other foot stands loaded); returns the recorded delays."""
+    m = episode._Metrics(1, v_ref=0.75, period=0.01)
+    pose = np.array([[0.0, 0.0, 0.3]])
+    for k, (f, v, z) in enumerate(force_v_z):
+        m.update(
+            k,
+            0.01 * k,
+            np.array([[f, 13.0]]),
+            np.array([[v, 0.84]]),
+            np.array([[z, 0.0]]),
+            pose,
+            np.array([1.0]),
+            np.array([True]),
+        )
+    return m.touchdowns[0], m.delays[0]
+
+
+def _air(n=10, rise=0.01):
+    return [(0.0, 0.45, rise * i / (n - 1)) for i in range(n)]  # lift and swing
+
+
+def _step():
+    return [(13.0, 0.84, 0.0)] * 5 + _air()
+
+
+def test_transit_delay_survives_rock_off():
+    # touchdown at tick 15 below V_REF; a 50 ms rock off the ground (< MIN_LIFT
+    # high) before the weight shift loads it: the delay runs to the crossing
+    ticks = _step()
+    ticks += [(3.0, 0.5, 0.0)] * 3 + _air(5, rise=0.001)
+    ticks += [(6.0, 0.6, 0.0)] * 10 + [(12.0, 0.8, 0.0)] * 2
+    td, delays = _feed(ticks)
+    assert td == [pytest.approx(0.15)]
+    assert delays == [pytest.approx(0.18)]  # crossing at tick 33
+
+
+def test_transit_delay_dropped_on_real_lift():
+    # the landed foot never reaches V_REF and lifts again for a step: no delay
+    ticks = _step() + [(3.0, 0.5, 0.0)] * 5 + _air()
+    ticks += [(12.0, 0.8, 0.0)] * 2
+    td, delays = _feed(ticks)
+    assert len(td) == 2 and len(delays) == 1  # only the second touchdown's
+    assert delays[0] == pytest.approx(0.0)

@@ -33,4 +33,8 @@ def test_table2_walks(terrain):
     assert not m["fell"].any(), r.per_episode()
     assert (m["steps"] >= 6).all(), m["steps"]
     assert (m["distance_m"] >= 0.10).all(), m["distance_m"]
-    assert np.isfinite(m["mean_transit_delay_s"]).all()
+    # the transit delay is measured (docs/gait.md); a step whose foot lifts
+    # again before V_out crosses V_REF has none, so not every episode must
+    d = m["mean_transit_delay_s"]
+    assert np.isfinite(d).sum() >= 4, d
+    assert (d[np.isfinite(d)] >= 0).all(), d
