@@ -814,24 +814,7 @@ def summarize(p: Plan, table):
     for n in p.params:
         kind = _param_type([pt[n] for pt in p.points])
         rows[n] = [_param_value(pt[n], kind) for pt in p.points]
-    cols = {
-        k: []
-        for k in (
-            "episodes",
-            "success_rate",
-            "falls",
-            "diverged",
-            "warned",
-            "distance_mean_m",
-            "distance_std_m",
-            "speed_mean_mps",
-            "speed_std_mps",
-            "step_mean_s",
-            "step_std_s",
-            "transit_delay_mean_s",
-            "transit_delay_std_s",
-        )
-    }
+    cols = {k: [] for k in _SUMMARY_STATS}
     for i in range(len(p.points)):
         sel = pid == i
         fell = np.asarray(d["fell"])[sel]
@@ -908,8 +891,8 @@ def format_summary(summary, max_rows: int = 200) -> str:
     return text
 
 
-_SUMMARY_FIXED = {
-    "point_id",
+# per-point summary columns besides the swept parameters
+_SUMMARY_STATS = (
     "episodes",
     "success_rate",
     "falls",
@@ -923,7 +906,8 @@ _SUMMARY_FIXED = {
     "step_std_s",
     "transit_delay_mean_s",
     "transit_delay_std_s",
-}
+)
+_SUMMARY_FIXED = {"point_id", *_SUMMARY_STATS}
 
 
 def _fmt(v) -> str:
