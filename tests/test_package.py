@@ -2,12 +2,17 @@
 
 import importlib
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import mujoco
+import pytest
 
 import khr3hv
-from khr3hv import paths, sensor
+from khr3hv import paths, robot, sensor
+
+REPO = Path(__file__).parents[1]
 
 
 def test_assets_and_plugin_ship_with_the_package():
@@ -32,6 +37,45 @@ def test_plugin_loads_idempotently_and_compiles():
     assert model.nplugin == 1 and model.sensor("ff").dim[0] == sensor.NOUT
 
 
-def test_ci_tests_the_installed_copy():
-    if os.environ.get("CI"):
-        assert "site-packages" in khr3hv.__file__, khr3hv.__file__
+@pytest.mark.slow
+def test_non_editable_install_works_from_another_directory(tmp_path):
+    """`pip install .` (a wheel, not the source tree) finds its plugin and
+    assets; run from a directory that holds no source."""
+    target = tmp_path / "site"
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--target",
+            str(target),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    code = (
+        "import khr3hv, mujoco\n"
+        "from khr3hv import scene, robot\n"
+        "m = scene.build_model(); d = mujoco.MjData(m)\n"
+        "robot.reset(m, d, 'stable')\n"
+        "[mujoco.mj_step(m, d) for _ in range(200)]\n"
+        "print(khr3hv.__file__)\n"
+        "print(sum(d.sensor(n).data[0] for n in robot.sensor_names()))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    ).stdout.split()
+    assert Path(out[0]).is_relative_to(target)
+    assert float(out[1]) > 0.9 * robot.MASS * 9.81
