@@ -19,8 +19,18 @@ import numpy as np
 from khr3hv import robot
 
 # Phase codes (also logged as the controller's state).
-SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE = range(8)
-PHASES = ("settle", "shift", "wait", "lift", "swing", "down", "center", "done")
+SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE = range(9)
+PHASES = (
+    "settle",
+    "shift",
+    "wait",
+    "lift",
+    "swing",
+    "down",
+    "center",
+    "done",
+    "probe",
+)
 ROLL, XL, XR, HL, HR, CROUCH = range(6)
 NPARAM = 6
 LEFT, RIGHT = 0, 1
@@ -119,7 +129,15 @@ class Sequencer:
     the front one; back to the stable position.
 
     Subclasses define gate(v_adc, t) -> (nsim,) bool: may the swing leg lift
-    now (the sims in WAIT only are read)."""
+    now (the sims in WAIT only are read). A subclass that sets `guided`
+    defines touched(v_swing, base) -> (nsim,) bool: the swing foot's sample
+    against its unloaded level (the mean over SWING); after DOWN it keeps
+    lowering the foot (PROBE, `probe_speed` down to `probe_depth` below the
+    stance foot) until touched, and each landed leg keeps its length (both
+    legs re-centred) instead of being stretched back to the nominal height.
+    """
+
+    guided = False
 
     def __init__(self, *, nsim: int, config: GaitConfig):
         if nsim < 1:
@@ -140,6 +158,8 @@ class Sequencer:
         self.stance = np.full(n, LEFT, dtype=np.int64)  # V_L gates the right leg
         self.steps = np.zeros(n, dtype=np.int64)  # commanded steps put down
         self.closing = np.zeros(n, dtype=bool)
+        self.base_sum = np.zeros(n)  # swing foot's samples during SWING
+        self.base_n = np.zeros(n)
         if self.config.n_steps > 0:
             self.p1[:, CROUCH] = 1.0  # settle lowers the hip
         self.params = np.zeros((n, NPARAM))
@@ -157,6 +177,9 @@ class Sequencer:
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
         raise NotImplementedError
 
+    def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
     # -- stepping ------------------------------------------------------------
 
     def _duration(self) -> np.ndarray:
@@ -165,12 +188,14 @@ class Sequencer:
             [
                 c.settle_time,
                 c.shift_time,
-                0.0,
+                getattr(c, "wait_unload_time", 0.0) if self.guided else 0.0,
                 c.lift_time,
                 c.swing_time,
                 c.down_time,
                 c.center_time,
                 np.inf,
+                (c.land_height + getattr(c, "probe_depth", 0.0))
+                / getattr(c, "probe_speed", 1.0),
             ]
         )
         return table[self.phase]
@@ -190,17 +215,27 @@ class Sequencer:
         done = elapsed >= dur - 1e-9
         wait = self.phase == WAIT
         done[wait] = self.gate(v_adc, t)[wait]
-        self._advance(done, t)
+        touch = np.zeros(self.nsim, dtype=bool)
+        if self.guided:
+            v_sw = np.where(self.stance == LEFT, v_adc[:, 1], v_adc[:, 0])
+            sw = self.phase == SWING
+            self.base_sum[sw] += v_sw[sw]
+            self.base_n[sw] += 1
+            down = (self.phase == DOWN) | (self.phase == PROBE)
+            base = self.base_sum / np.maximum(self.base_n, 1)
+            touch = down & (self.base_n > 0) & self.touched(v_sw, base)
+        self._advance(done, t, touch)
         dur = self._duration()
         with np.errstate(invalid="ignore", divide="ignore"):
             tau = np.clip((t - self.t0) / dur, 0.0, 1.0)
         tau = np.where(np.isfinite(dur) & (dur > 0), tau, 1.0)
-        s = 0.5 - 0.5 * np.cos(np.pi * tau)
+        # cosine blends; the probe lowers at constant speed
+        s = np.where(self.phase == PROBE, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
         self.params = self.p0 + (self.p1 - self.p0) * s[:, None]
         self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
         return self.ctrl.copy()
 
-    def _advance(self, done: np.ndarray, t: float) -> None:
+    def _advance(self, done: np.ndarray, t: float, touch: np.ndarray) -> None:
         c = self.config
         old = self.phase.copy()
         new = old.copy()
@@ -211,8 +246,22 @@ class Sequencer:
         sw_h = sw_x + 2
         st_h = st_x + 2
 
-        # DOWN -> next step, closing step or centre
-        m = done & (old == DOWN)
+        # DOWN (guided: touched in DOWN or PROBE, or PROBE timed out) -> next
+        # step, closing step or centre
+        if self.guided:
+            m = touch | (done & (old == PROBE))
+            probe = done & (old == DOWN) & ~m
+            new[probe] = PROBE
+            r = rows[probe]
+            p1[r, sw_h[r]] = self.params[r, st_h[r]] - c.probe_depth
+        else:
+            m = done & (old == DOWN)
+        # a touched foot is pressed `press` further by the next shift: it
+        # loads the new stance leg against the servos' and ground's compliance
+        landed_h = self.params[rows, sw_h] - np.where(
+            touch, getattr(c, "press", 0.0), 0.0
+        )
+        other_h = self.params[rows, st_h].copy()
         self.steps[m & ~self.closing] += 1
         fin = m & self.closing
         new[fin] = CENTER
@@ -236,15 +285,30 @@ class Sequencer:
         xs = self.p1[r, st_x[r]]
         p1[r, st_x[r]] = 0.0  # body forward over the stance foot
         p1[r, sw_x[r]] = self.p1[r, sw_x[r]] - xs  # swing foot stays planted
-        p1[r, sw_h[r]] = c.unload
-        p1[r, st_h[r]] = 0.0
+        if self.guided:
+            # keep the leg lengths where the feet found the ground: the new
+            # stance leg is the one that just landed (its old swing columns)
+            ctr = 0.5 * (landed_h[r] + other_h[r])
+            p1[r, st_h[r]] = landed_h[r] - ctr
+            p1[r, sw_h[r]] = other_h[r] - ctr + c.unload
+        else:
+            p1[r, sw_h[r]] = c.unload
+            p1[r, st_h[r]] = 0.0
 
         m = done & (old == SHIFT)
         new[m] = WAIT
+        if self.guided:
+            # while the gate is shut, shorten the swing leg further: the
+            # weight moves on until the stance foot reads V_REF
+            r = rows[m]
+            p1[r, sw_h[r]] = self.p1[r, sw_h[r]] + c.wait_unload
         m = done & (old == WAIT)
         new[m] = LIFT
         r = rows[m]
-        p1[r, sw_h[r]] = c.unload + c.lift_height
+        if self.guided:
+            p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height
+        else:
+            p1[r, sw_h[r]] = c.unload + c.lift_height
         m = done & (old == LIFT)
         new[m] = SWING
         r = rows[m]
@@ -252,7 +316,14 @@ class Sequencer:
         m = done & (old == SWING)
         new[m] = DOWN
         r = rows[m]
-        p1[r, sw_h[r]] = c.land_height
+        if self.guided:
+            # aim at the stance foot's level, land_height short
+            p1[r, sw_h[r]] = self.params[r, st_h[r]] + c.land_height
+        else:
+            p1[r, sw_h[r]] = c.land_height
+        m = done & (old == LIFT)
+        self.base_sum[m] = 0.0
+        self.base_n[m] = 0
         m = done & (old == CENTER)
         new[m] = DONE
 

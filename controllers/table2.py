@@ -27,16 +27,45 @@ class Table2Config(GaitConfig):
     13.4 N): 0.75 V is 11.3 N, 84 % of the weight on the stance foot."""
 
     v_ref: float = 0.75
+    # sensor-guided touchdown (docs/gait.md), off by default (0): it did
+    # not reduce falls on the rough presets and cost steps on smooth-soft
+    touch_margin: float = 0.0  # [V] above the swing foot's unloaded level
+    probe_depth: float = 0.01  # [m] lowest probe target below the stance foot
+    probe_speed: float = 0.03  # [m/s]
+    press: float = 0.0  # [m] the shift pushes a touched foot this far down
+    wait_unload: float = 0.006  # [m] extra swing-leg shortening while gated
+    wait_unload_time: float = 0.6  # [s] over this time
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0 < self.v_ref < 5:
             raise ValueError(f"v_ref = {self.v_ref!r}: must be in (0, 5) V")
+        if not self.touch_margin < 1:
+            raise ValueError(
+                f"touch_margin = {self.touch_margin!r}: must be in [0, 1) V"
+            )
+        if self.probe_depth > 0.03:
+            raise ValueError(
+                f"probe_depth = {self.probe_depth!r}: must be in [0, 0.03] m"
+            )
+        if self.wait_unload > 0.02:
+            raise ValueError(
+                f"wait_unload = {self.wait_unload!r}: must be in [0, 0.02] m"
+            )
+        if self.probe_speed <= 0:
+            raise ValueError(f"probe_speed = {self.probe_speed!r}: must be > 0")
 
 
 @register("table2", Table2Config)
 class Table2(Sequencer):
     """Batch Table II controller: step(v_adc (nsim, 2) [V], t [s]) -> targets."""
+
+    @property
+    def guided(self) -> bool:
+        return self.config.touch_margin > 0
+
+    def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
+        return v_swing > base + self.config.touch_margin
 
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
         # stance left: V_L > V_REF moves the right leg; stance right: V_R

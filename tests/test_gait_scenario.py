@@ -11,9 +11,12 @@ import pytest
 from khr3hv import episode
 from khr3hv.mcu import ADCConfig
 
-# Not yet robust on rough ground (1 fall in 5 seeds each, docs/gait.md): kept
-# as non-strict xfail so a fix shows up as XPASS.
-_ROUGH = pytest.mark.xfail(reason="table2 falls on some rough seeds", strict=False)
+# Not yet robust on rough ground (1 fall in seeds 0..4 on each, docs/gait.md;
+# sensor-guided touchdown did not fix it): kept as non-strict xfail so a fix
+# shows up as XPASS.
+_ROUGH = pytest.mark.xfail(
+    reason="table2 falls on 1 of seeds 0..4 on each rough preset", strict=False
+)
 PRESETS = (
     "smooth-hard",
     "smooth-soft",
