@@ -1,0 +1,97 @@
+"""The `khr3hv` console script as a user runs it: separate processes."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+METRICS = ("fell", "steps", "distance_m", "mean_step_s", "mean_transit_delay_s")
+
+
+def khr3hv(*args, cwd):
+    exe = Path(sys.executable).parent / "khr3hv"
+    cmd = [str(exe)] if exe.exists() else [shutil.which("khr3hv") or "khr3hv"]
+    return subprocess.run(
+        [*cmd, *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    """`khr3hv run` with no scenario options: the default 10 s scenario."""
+    cwd = tmp_path_factory.mktemp("cwd")
+    r = khr3hv("run", "--quiet", cwd=cwd)
+    assert r.returncode == 0, r.stderr
+    return cwd / "runs" / "smooth-hard-table2-s0", r
+
+
+def test_default_run_writes_its_files(default_run):
+    out, r = default_run
+    assert sorted(p.name for p in out.iterdir()) == [
+        "feet.png",
+        "legs_x.png",
+        "recording.rrd",
+        "summary.json",
+    ]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"]["run"]["duration"] == 10.0
+    assert s["scenario"]["terrain"]["label"] == "smooth-hard"
+    assert s["fell"] is False and s["steps"] >= 6 and s["distance_m"] >= 0.10
+    assert "steps" in r.stdout  # the printed table
+
+
+def test_rerun_refuses_and_keeps_the_old_run(default_run):
+    out, _ = default_run
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    r = khr3hv("run", "--quiet", cwd=out.parents[1])
+    assert r.returncode != 0 and "exists" in r.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_inspect_reproduces_summary(default_run):
+    out, _ = default_run
+    r = khr3hv("inspect", out / "recording.rrd", "--json", cwd=out)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    want = json.loads((out / "summary.json").read_text())
+    for k in METRICS:
+        assert got[k] == want[k], k
+
+
+def test_toml_scenario(tmp_path):
+    (tmp_path / "s.toml").write_text(
+        'terrain = "smooth-soft"\n[run]\nduration = 1.0\nseed = 2\n'
+    )
+    r = khr3hv("run", "s.toml", "--no-rerun", "--quiet", "--out", "o", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["scenario"]["run"]["seed"] == 2
+    assert s["scenario"]["terrain"]["label"] == "smooth-soft"
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--duration", "-1"], "--duration"),
+        (["--terrain", "lava"], "--terrain"),
+        (["--vref", "7"], "--vref"),
+        (["--controller", "dance"], "--controller"),
+    ],
+)
+def test_bad_option_is_named(tmp_path, args, named):
+    r = khr3hv("run", "--no-rerun", *args, cwd=tmp_path)
+    assert r.returncode == 2 and named in r.stderr, r.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_bad_toml_field_is_named(tmp_path):
+    (tmp_path / "s.toml").write_text("[run]\ndurration = 1.0\n")
+    r = khr3hv("run", "s.toml", "--no-rerun", cwd=tmp_path)
+    assert r.returncode == 2 and "durration" in r.stderr, r.stderr
