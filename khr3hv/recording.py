@@ -12,6 +12,8 @@ Entities (timeline `sim_time`, docs/cli.md):
     world/<body>                 Transform3D per tick; geoms below, static
     world/ground                 world-body geoms (rigid terrain), static
     world/pad_force              Arrows3D: pad normal force f_press per foot
+    world/contacts               Arrows3D: each ground contact's force on the
+                                 robot (normal and friction), per tick
     feet/<side>/{f_press,z,V_out,adc,foot_z}, feet/v_ref
     legs/x/<side>                foot x (the paper's Fig. 5)
     torso/pos, torso/zaxis       for the fall metric
@@ -68,6 +70,7 @@ class Recorder:
         self.pads, self.lsb, self.log, self.sim = pads, adc_lsb, log, sim
         self.flush_ticks, self.progress = flush_ticks, progress
         self.buf: dict[str, list] = {}
+        self.contacts: list[tuple[np.ndarray, np.ndarray]] = []
         self.sent = 0
         self.batch = None
         self.final_torso_pos: np.ndarray | None = None
@@ -88,6 +91,28 @@ class Recorder:
         ]
         if self.log is not None:
             self.log.static(model)
+            # contacts are not bound fields: one MjData to recompute them in
+            self.cmodel = batch.get_model(self.sim)
+            self.cdata = mujoco.MjData(self.cmodel)
+            root = model.body_rootid[self.torso]
+            self.robot_geom = model.body_rootid[model.geom_bodyid] == root
+
+    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(origins, forces [N]) of the ground's contact forces on the robot."""
+        m, d = self.cmodel, self.batch.get_data(self.sim, self.cdata)
+        mujoco.mj_forward(m, d)
+        pos, vec, f = [], [], np.zeros(6)
+        for j in range(d.ncon):
+            con = d.contact[j]
+            r1, r2 = self.robot_geom[con.geom1], self.robot_geom[con.geom2]
+            if con.efc_address < 0 or r1 == r2:
+                continue
+            mujoco.mj_contactForce(m, d, j, f)
+            # f is in the contact frame, on geom2 from geom1
+            world = con.frame.reshape(3, 3).T @ f[:3]
+            pos.append(con.pos.copy())
+            vec.append(world if r2 else -world)
+        return np.reshape(pos, (-1, 3)), np.reshape(vec, (-1, 3))
 
     def __call__(self, tick) -> None:
         if self.batch is None:
@@ -111,6 +136,8 @@ class Recorder:
         }
         for k, v in row.items():
             b.setdefault(k, []).append(v)
+        if self.log is not None:
+            self.contacts.append(self._contact_forces())
         n = len(b["time"])
         if self.log is not None and n - self.sent >= self.flush_ticks:
             self._send()
@@ -121,6 +148,9 @@ class Recorder:
         n = len(self.buf.get("time", ()))
         if n > self.sent:
             self.log.send(self.arrays(self.sent, n))
+            self.log.contacts(
+                self.buf["time"][self.sent : n], self.contacts[self.sent : n]
+            )
             self.sent = n
 
     def finish(self) -> None:
@@ -394,6 +424,22 @@ class RerunLog:
                 rr.TextDocument(json.dumps(self.scenario, indent=2)),
                 static=True,
             )
+
+    def contacts(self, times, per_tick) -> None:
+        """Each tick's contact force arrows, as one ragged column."""
+        import rerun as rr
+
+        if not len(times):
+            return
+        rr.send_columns(
+            "world/contacts",
+            indexes=[rr.TimeColumn("sim_time", duration=np.asarray(times))],
+            columns=rr.Arrows3D.columns(
+                origins=np.concatenate([p for p, _ in per_tick]),
+                vectors=np.concatenate([v for _, v in per_tick]) * ARROW_SCALE,
+            ).partition([len(p) for p, _ in per_tick]),
+            recording=self.rec,
+        )
 
     def send(self, a: dict[str, np.ndarray]) -> None:
         import rerun as rr

@@ -117,6 +117,7 @@ def test_recording_holds_scene_and_series(run_dir):
         "/world/left_foot:Transform3D:quaternion",
         "/world/terrain_plate_l:Transform3D:translation",
         "/world/pad_force:Arrows3D:vectors",
+        "/world/contacts:Arrows3D:vectors",
         "/controller/events:TextLog:text",
         "/legs/x/left:Scalars:scalars",
         "/feet/right/adc:Scalars:scalars",

@@ -4,7 +4,7 @@ episode's own trace, geoms per body, height-field mesh."""
 import numpy as np
 import pytest
 
-from khr3hv import episode, recording, scene, terrains
+from khr3hv import episode, recording, robot, scene, terrains
 
 
 @pytest.fixture(scope="module")
@@ -106,3 +106,38 @@ def test_geom_types_capsule_sphere_cylinder():
     assert np.allclose(start, [0.1, 0, -0.05])
     assert np.allclose(cap.lengths.as_arrow_array().to_pylist(), [0.1])
     assert [n for n, _ in g[0]] == ["plane0"]
+
+
+class _Sink:
+    """A RerunLog stand-in that keeps what it is sent."""
+
+    def __init__(self):
+        self.ticks = []
+
+    def static(self, model):
+        pass
+
+    def send(self, a):
+        pass
+
+    def final(self, t, pos):
+        pass
+
+    def contacts(self, times, per_tick):
+        self.ticks.extend(per_tick)
+
+
+def test_contact_arrows_carry_the_robots_weight():
+    cfg = episode.EpisodeConfig(duration=0.5)
+    sink = _Sink()
+    rec = recording.Recorder(adc_lsb=cfg.adc.lsb, log=sink)
+    episode.run(cfg, on_tick=rec)
+    rec.finish()
+    assert len(sink.ticks) == 50
+    pos, force = sink.ticks[20]  # 0.2 s: standing still, before the first shift
+    assert pos.shape == force.shape and pos.shape[0] >= 4
+    weight = robot.MASS * 9.81
+    assert force[:, 2].sum() == pytest.approx(weight, rel=0.02)
+    assert np.abs(force[:, :2].sum(0)).max() < 0.02 * weight
+    # the ground pushes up on the soles, which sit near z = 0
+    assert (force[:, 2] >= 0).all() and np.abs(pos[:, 2]).max() < 0.005
