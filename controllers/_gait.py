@@ -51,7 +51,7 @@ class GaitConfig:
     """
 
     n_steps: int = 8  # N foot-steps before the closing step
-    step_length: float = 0.025  # [m] swing foot lands this far ahead of the stance foot
+    step_length: float = 0.021  # [m] swing foot lands this far ahead of the stance foot
     lift_height: float = 0.02  # [m] foot lift above the unloaded height
     shift_roll: float = (
         0.14  # [rad] weight-shift angle: CoM 4 mm inside the sole centre

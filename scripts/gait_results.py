@@ -1,6 +1,6 @@
 """Measured gait results per preset (docs/gait.md): 5 seeds, 10 s each.
 
-.venv/bin/python scripts/gait_results.py [--controller table2]
+.venv/bin/python scripts/gait_results.py [--controller table2] [--seeds 5] [--first 0]
 """
 
 import argparse
@@ -18,6 +18,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--controller", default="table2")
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--first", type=int, default=0, help="first seed")
     ap.add_argument("--nthread", type=int, default=0)
     a = ap.parse_args()
     print(
@@ -30,7 +31,7 @@ def main() -> None:
             terrain=name, controller=a.controller, adc=ADCConfig(noise=0.005)
         )
         t = time.perf_counter()
-        r = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread)
+        r = episode.run(cfg, seeds=range(a.first, a.first + a.seeds), nthread=a.nthread)
         s, m = r.summary(), r.metrics
         print(
             f"| {name} | {s['falls']}/{s['episodes']} | {s['steps_min']} / "

@@ -11,17 +11,19 @@ import pytest
 from khr3hv import episode
 from khr3hv.mcu import ADCConfig
 
-# Not yet robust on rough ground (1 fall in seeds 0..4 on each, docs/gait.md;
-# sensor-guided touchdown did not fix it): kept as non-strict xfail so a fix
-# shows up as XPASS.
-_ROUGH = pytest.mark.xfail(
-    reason="table2 falls on 1 of seeds 0..4 on each rough preset", strict=False
+# With step_length 21 mm no preset falls in seeds 0..9 (docs/gait.md), but on
+# non-smooth-hard seed 3 the 6th step's gate stays shut from 8.85 s to the
+# end (6.8 N left on the swing foot, torso rolled 3 deg): 5 steps, 0.096 m.
+# Non-strict xfail so a fix shows up as XPASS.
+_SHORT = pytest.mark.xfail(
+    reason="non-smooth-hard seed 3: 6th step gated shut, 5 steps, 0.096 m",
+    strict=False,
 )
 PRESETS = (
     "smooth-hard",
     "smooth-soft",
-    pytest.param("non-smooth-hard", marks=_ROUGH),
-    pytest.param("non-smooth-soft", marks=_ROUGH),
+    pytest.param("non-smooth-hard", marks=_SHORT),
+    "non-smooth-soft",
 )
 
 
