@@ -192,7 +192,7 @@ def _walk_task_class():
             self.vadr = model.jnt_dofadr[jnt].copy()
             self.ctrl_lo = model.actuator_ctrlrange[:, 0].copy()
             self.ctrl_hi = model.actuator_ctrlrange[:, 1].copy()
-            self.sadr = episode._sensor_slices(model, self.config.pads)
+            self.sadr = episode.sensor_slices(model, self.config.pads)
             self.key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
 
         # -- episode ---------------------------------------------------------
@@ -203,12 +203,7 @@ def _walk_task_class():
             m, d = physics.model.ptr, physics.data.ptr
             c = self.config
             mujoco.mj_resetDataKeyframe(m, d, self.key)
-            rng = np.random.default_rng([seed, 7])
-            dx, dy = rng.uniform(-1, 1, 2) * c.perturb_xy
-            yaw = rng.uniform(-1, 1) * c.perturb_yaw
-            r = self.root
-            d.qpos[r : r + 2] += (dx, dy)
-            d.qpos[r + 3 : r + 7] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+            episode.perturb_root(d.qpos, self.root, seed, c)
             mujoco.mj_forward(m, d)
             self.mcu.seeds = [int(seed)]
             self.mcu.reset()
@@ -221,9 +216,8 @@ def _walk_task_class():
             self._sample(d)
 
         def _sample(self, d) -> None:
-            sd = d.sensordata
-            v = [sd[[a + episode._V for a in side]].mean() for side in self.sadr]
-            counts, volts = self.mcu.read(np.array([v]))
+            _, v = episode.foot_readings(d.sensordata, self.sadr)
+            counts, volts = self.mcu.read(v[None])
             self.adc_counts, self.adc_volts = counts[0], volts[0]
 
         def substeps(self, physics) -> None:
@@ -240,13 +234,7 @@ def _walk_task_class():
                 )
 
         def _is_fall(self, d) -> bool:
-            # khr3hv.episode's fall: torso low or tilted
-            z = d.xpos[self.torso, 2]
-            zz = np.clip(d.xmat[self.torso, 8], -1, 1)
-            return bool(
-                z < episode.FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT
-                or zz < math.cos(episode.FALL_TILT)
-            )
+            return bool(episode.is_fall(d.xpos[self.torso, 2], d.xmat[self.torso, 8]))
 
         # -- control.Task ----------------------------------------------------
 

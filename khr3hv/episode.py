@@ -133,7 +133,35 @@ def _terrain_list(config: EpisodeConfig, seeds: Sequence[int]) -> list:
     return ts
 
 
-def _sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
+def perturb_root(qpos: np.ndarray, root: int, seed: int, config: EpisodeConfig):
+    """The episode seed's initial torso offset and heading, applied in place
+    to one simulation's qpos (root: the free joint's qpos address)."""
+    rng = np.random.default_rng([int(seed), 7])
+    dx, dy = rng.uniform(-1, 1, 2) * config.perturb_xy
+    yaw = rng.uniform(-1, 1) * config.perturb_yaw
+    qpos[root : root + 2] += (dx, dy)
+    qpos[root + 3 : root + 7] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+
+
+def is_fall(torso_z, torso_zz):
+    """The fall definition: torso height [m] below FALL_HEIGHT_FRACTION of
+    the standing height, or its z axis's world-z component (the cosine of the
+    tilt) below cos(FALL_TILT). Works on scalars and arrays."""
+    return (np.asarray(torso_z) < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT) | (
+        np.clip(torso_zz, -1, 1) < math.cos(FALL_TILT)
+    )
+
+
+def foot_readings(sensordata: np.ndarray, slices) -> tuple[np.ndarray, np.ndarray]:
+    """Per-foot f_press [N] (summed over its pads) and V_out [V] (their mean)
+    from sensordata (..., nsensordata); slices from sensor_slices()."""
+    sd = np.asarray(sensordata)
+    f = np.stack([sd[..., [a + _F for a in side]].sum(-1) for side in slices], -1)
+    v = np.stack([sd[..., [a + _V for a in side]].mean(-1) for side in slices], -1)
+    return f, v
+
+
+def sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
     """sensordata start address of each pad sensor, grouped left, right."""
     names = robot.sensor_names(pads)
     per = len(names) // 2
@@ -194,17 +222,13 @@ def run(
     xpos, xmat = batch.bind("xpos"), batch.bind("xmat")
     torso = model.body(robot.TORSO_BODY).id
     feet = [model.body(robot.FOOT_BODIES[s]).id for s in robot.SIDES]
-    sadr = _sensor_slices(model, config.pads)
+    sadr = sensor_slices(model, config.pads)
 
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
     batch.reset(keyframe=key, stage=mujoco.mjtStage.mjSTAGE_NONE)
     root = model.joint(robot.ROOT_JOINT).qposadr[0]
     for i, s in enumerate(seeds):
-        rng = np.random.default_rng([s, 7])
-        dx, dy = rng.uniform(-1, 1, 2) * config.perturb_xy
-        yaw = rng.uniform(-1, 1) * config.perturb_yaw
-        qpos[i, root : root + 2] += (dx, dy)
-        qpos[i, root + 3 : root + 7] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+        perturb_root(qpos[i], root, s, config)
     batch.forward()
 
     ctl = controllers.make(config.controller, nsim, config.controller_config)
@@ -213,9 +237,7 @@ def run(
     ctrl[:] = ctl.reset()
 
     def read():
-        f = np.stack([sdata[:, [a + _F for a in side]].sum(1) for side in sadr], 1)
-        v = np.stack([sdata[:, [a + _V for a in side]].mean(1) for side in sadr], 1)
-        return f, v
+        return foot_readings(sdata, sadr)
 
     m = _Metrics(nsim, v_ref, period)
     x_start = xpos[:, torso, 0].copy()
@@ -299,10 +321,7 @@ class _Metrics:
     def update(self, k, t, f, v, foot_z, torso_pos, torso_zz, alive):
         live = ~self.fell & alive
         self.x_last = np.where(alive, torso_pos[:, 0], self.x_last)
-        fall = live & (
-            (torso_pos[:, 2] < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT)
-            | (np.clip(torso_zz, -1, 1) < math.cos(FALL_TILT))
-        )
+        fall = live & is_fall(torso_pos[:, 2], torso_zz)
         self.fell |= fall
         self.fall_time[fall] = t
         self.x_fall[fall] = torso_pos[fall, 0]

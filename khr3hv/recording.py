@@ -76,7 +76,7 @@ class Recorder:
         self.final_torso_pos: np.ndarray | None = None
 
     def _setup(self, batch) -> None:
-        from khr3hv.episode import _sensor_slices
+        from khr3hv.episode import sensor_slices
 
         model = batch.model
         self.batch, self.model = batch, model
@@ -86,9 +86,7 @@ class Recorder:
         self.torso = model.body(robot.TORSO_BODY).id
         self.feet = [model.body(robot.FOOT_BODIES[s]).id for s in SIDES]
         self.soles = [model.site(robot.SOLE_CENTER_SITES[s]).id for s in SIDES]
-        self.zadr = [
-            [a + _Z for a in side] for side in _sensor_slices(model, self.pads)
-        ]
+        self.zadr = [[a + _Z for a in side] for side in sensor_slices(model, self.pads)]
         if self.log is not None:
             self.log.static(model)
             # contacts are not bound fields: one MjData to recompute them in

@@ -1,5 +1,7 @@
 """Episode runner: determinism, metrics and trace on short runs."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -123,3 +125,14 @@ def test_transit_delay_dropped_on_real_lift():
     td, delays = _feed(ticks)
     assert len(td) == 2 and len(delays) == 1  # only the second touchdown's
     assert delays[0] == pytest.approx(0.0)
+
+
+def test_fall_definition_thresholds():
+    from khr3hv import robot
+
+    h = episode.FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT
+    tilt = math.cos(episode.FALL_TILT)
+    z = np.array([h + 1e-6, h - 1e-6, h + 0.1, h + 0.1])
+    zz = np.array([1.0, 1.0, tilt + 1e-6, tilt - 1e-6])
+    np.testing.assert_array_equal(episode.is_fall(z, zz), [False, True, False, True])
+    assert not episode.is_fall(robot.STANDING_HEIGHT, 1.0)
