@@ -10,6 +10,7 @@ end values with a cosine profile; sagittal leg IK turns them into targets.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -122,7 +123,7 @@ def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
     return out
 
 
-class Sequencer:
+class Sequencer(abc.ABC):
     """Table II's loop as a batch state machine: settle; N times {shift onto
     the stance foot, wait for the gate, lift, swing, put down}, alternating
     legs, the right leg first; a closing step that brings the rear foot beside
@@ -174,11 +175,13 @@ class Sequencer:
             "closing": self.closing.copy(),
         }
 
+    @abc.abstractmethod
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
-        raise NotImplementedError
+        """(nsim,) bool: may the swing leg lift now."""
 
     def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """(nsim,) bool: has the swing foot landed (read when `guided`)."""
+        return np.zeros(len(v_swing), dtype=bool)
 
     # -- stepping ------------------------------------------------------------
 
