@@ -228,40 +228,20 @@ def geoms_by_body(model: mujoco.MjModel) -> dict[int, list[tuple[str, Any]]]:
             pos, size = model.geom_pos[gs], model.geom_size[gs]
             quat = _wxyz_to_xyzw(model.geom_quat[gs])
             col = [_rgba(model, g) for g in gs]
-            if gt == G.mjGEOM_BOX:
+            # boxes and ellipsoids take MuJoCo's half sizes; a sphere's is its radius
+            solids = {
+                G.mjGEOM_BOX: ("boxes", rr.Boxes3D, size),
+                G.mjGEOM_SPHERE: ("spheres", rr.Ellipsoids3D, size[:, :1].repeat(3, 1)),
+                G.mjGEOM_ELLIPSOID: ("ellipsoids", rr.Ellipsoids3D, size),
+            }
+            if gt in solids:
+                name, arch, half = solids[gt]
                 items.append(
                     (
-                        "boxes",
-                        rr.Boxes3D(
+                        name,
+                        arch(
                             centers=pos,
-                            half_sizes=size,
-                            quaternions=quat,
-                            colors=col,
-                            fill_mode=solid,
-                        ),
-                    )
-                )
-            elif gt == G.mjGEOM_SPHERE:
-                r = size[:, :1].repeat(3, 1)
-                items.append(
-                    (
-                        "spheres",
-                        rr.Ellipsoids3D(
-                            centers=pos,
-                            half_sizes=r,
-                            quaternions=quat,
-                            colors=col,
-                            fill_mode=solid,
-                        ),
-                    )
-                )
-            elif gt == G.mjGEOM_ELLIPSOID:
-                items.append(
-                    (
-                        "ellipsoids",
-                        rr.Ellipsoids3D(
-                            centers=pos,
-                            half_sizes=size,
+                            half_sizes=half,
                             quaternions=quat,
                             colors=col,
                             fill_mode=solid,
