@@ -631,8 +631,6 @@ def plot(items: list[tuple[Log, Analysis]], path: str | os.PathLike) -> Path:
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time [s]  (dotted: touchdown, shaded: transit delay)")
     fig.tight_layout()
-    path = Path(path)
-    with open(path, "xb") as f:
-        fig.savefig(f, dpi=110, format=path.suffix.lstrip(".") or "png")
-    plt.close(fig)
-    return path
+    from khr3hv.plots import save_new
+
+    return save_new(fig, path)

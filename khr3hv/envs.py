@@ -241,7 +241,7 @@ def _walk_task_class():
         def initialize_episode(self, physics) -> None:
             # reset() calls begin() directly: the default reset path would
             # forward with actuation disabled, unlike episode.run.
-            raise NotImplementedError("WalkEnv.reset() initialises episodes")
+            raise RuntimeError("WalkEnv.reset() initialises episodes")
 
         def action_spec(self, physics):
             if self.config.action_space == "primitive":

@@ -361,8 +361,6 @@ def plot(result: FitResult, data: FitData, path: str | os.PathLike) -> Path:
     axr.set_ylabel("resid. [mV]")
     axr.set_xlabel(xl)
     fig.tight_layout()
-    path = Path(path)
-    with open(path, "xb") as fh:
-        fig.savefig(fh, dpi=110, format=path.suffix.lstrip(".") or "png")
-    plt.close(fig)
-    return path
+    from khr3hv.plots import save_new
+
+    return save_new(fig, path)

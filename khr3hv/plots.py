@@ -11,6 +11,18 @@ import numpy as np
 FILES = ("feet.png", "legs_x.png")
 
 
+def save_new(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save and close fig at path, a file that must not exist yet (never
+    overwrites a user's figure: FileExistsError)."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    with open(path, "xb") as f:
+        fig.savefig(f, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    plt.close(fig)
+    return path
+
+
 def plot_run(
     a: dict[str, np.ndarray], out_dir: str | Path, *, v_ref: float, title: str = ""
 ) -> list[Path]:
