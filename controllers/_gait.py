@@ -156,6 +156,11 @@ class Sequencer(abc.ABC):
         self._started = False
         self.p0 = np.zeros((n, NPARAM))
         self.p1 = np.zeros((n, NPARAM))
+        # each column blends on its own clock: a phase restarts only the
+        # columns it retargets, so an early lift leaves the shift running
+        self.c0 = np.zeros((n, NPARAM))  # column blend start [s]
+        self.cdur = np.zeros((n, NPARAM))  # column blend duration [s]
+        self.clin = np.zeros((n, NPARAM), dtype=bool)  # linear (probe) blend
         self.stance = np.full(n, LEFT, dtype=np.int64)  # V_L gates the right leg
         self.steps = np.zeros(n, dtype=np.int64)  # commanded steps put down
         self.closing = np.zeros(n, dtype=bool)
@@ -212,12 +217,22 @@ class Sequencer(abc.ABC):
             )
         if not self._started:
             self.t0[:] = t
+            self.c0[:] = t
+            self.cdur[:] = self._duration()[:, None]
             self._started = True
         dur = self._duration()
         elapsed = t - self.t0
         done = elapsed >= dur - 1e-9
         wait = self.phase == WAIT
-        done[wait] = self.gate(v_adc, t)[wait]
+        # the gate is read in WAIT and, from `gate_from` of the shift on,
+        # already in SHIFT: an open gate ends the shift's phase early and its
+        # blend finishes during the lift
+        early = (self.phase == SHIFT) & (
+            elapsed >= getattr(self.config, "gate_from", 1.0) * dur - 1e-9
+        )
+        gate = self.gate(v_adc, t)  # every tick: a gate may count samples
+        done[wait] = gate[wait]
+        done[early] |= gate[early]
         touch = np.zeros(self.nsim, dtype=bool)
         if self.guided:
             v_sw = np.where(self.stance == LEFT, v_adc[:, 1], v_adc[:, 0])
@@ -228,13 +243,13 @@ class Sequencer(abc.ABC):
             base = self.base_sum / np.maximum(self.base_n, 1)
             touch = down & (self.base_n > 0) & self.touched(v_sw, base)
         self._advance(done, t, touch)
-        dur = self._duration()
+        dur = self.cdur
         with np.errstate(invalid="ignore", divide="ignore"):
-            tau = np.clip((t - self.t0) / dur, 0.0, 1.0)
+            tau = np.clip((t - self.c0) / dur, 0.0, 1.0)
         tau = np.where(np.isfinite(dur) & (dur > 0), tau, 1.0)
         # cosine blends; the probe lowers at constant speed
-        s = np.where(self.phase == PROBE, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
-        self.params = self.p0 + (self.p1 - self.p0) * s[:, None]
+        s = np.where(self.clin, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
+        self.params = self.p0 + (self.p1 - self.p0) * s
         self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
         return self.ctrl.copy()
 
@@ -331,7 +346,12 @@ class Sequencer(abc.ABC):
         new[m] = DONE
 
         changed = new != old
-        self.p0[changed] = self.params[changed]
-        self.p1[changed] = p1[changed]
         self.t0[changed] = t
         self.phase = new
+        # restart only the retargeted columns of the sims that changed phase
+        col = changed[:, None] & (p1 != self.p1)
+        self.p0[col] = self.params[col]
+        self.p1[col] = p1[col]
+        self.c0[col] = t
+        self.cdur = np.where(col, self._duration()[:, None], self.cdur)
+        self.clin = np.where(col, (new == PROBE)[:, None], self.clin)

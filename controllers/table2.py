@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._base import register
-from ._gait import LEFT, GaitConfig, Sequencer
+from ._gait import LEFT, SHIFT, WAIT, GaitConfig, Sequencer
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -27,6 +27,12 @@ class Table2Config(GaitConfig):
     13.4 N): 0.75 V is 11.3 N, 84 % of the weight on the stance foot."""
 
     v_ref: float = 0.75
+    # the gate is read from this fraction of shift_time on (1: only after
+    # the shift); an open gate lifts the leg while the shift finishes
+    gate_from: float = 1.0
+    # consecutive samples above v_ref that open the gate: a landing or
+    # contact spike of a few ms must not lift the leg
+    gate_samples: int = 3
     # sensor-guided touchdown (docs/gait.md), off by default (0): it did
     # not reduce falls on the rough presets and cost steps on smooth-soft
     touch_margin: float = 0.0  # [V] above the swing foot's unloaded level
@@ -40,6 +46,12 @@ class Table2Config(GaitConfig):
         super().__post_init__()
         if not 0 < self.v_ref < 5:
             raise ValueError(f"v_ref = {self.v_ref!r}: must be in (0, 5) V")
+        if not (isinstance(self.gate_samples, int) and 1 <= self.gate_samples <= 100):
+            raise ValueError(
+                f"gate_samples = {self.gate_samples!r}: must be an integer in [1, 100]"
+            )
+        if not 0 <= self.gate_from <= 1:
+            raise ValueError(f"gate_from = {self.gate_from!r}: must be in [0, 1]")
         if not self.touch_margin < 1:
             raise ValueError(
                 f"touch_margin = {self.touch_margin!r}: must be in [0, 1) V"
@@ -67,7 +79,13 @@ class Table2(Sequencer):
     def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
         return v_swing > base + self.config.touch_margin
 
+    def reset(self) -> np.ndarray:
+        self.above = np.zeros(self.nsim, dtype=np.int64)
+        return super().reset()
+
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
         # stance left: V_L > V_REF moves the right leg; stance right: V_R
         v_stance = np.where(self.stance == LEFT, v_adc[:, 0], v_adc[:, 1])
-        return v_stance > self.config.v_ref
+        armed = (self.phase == SHIFT) | (self.phase == WAIT)
+        self.above = np.where(armed & (v_stance > self.config.v_ref), self.above + 1, 0)
+        return self.above >= self.config.gate_samples

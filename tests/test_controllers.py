@@ -96,7 +96,10 @@ def test_table2_decision_rule():
     assert (c.stance == g.LEFT).all()  # the first shift is onto the left foot
     # sim 0: left loaded; sim 1: only the right foot (wrong one) loaded
     v = np.array([[HIGH, LOW], [LOW, HIGH]])
-    c.step(v, t)
+    for _ in range(c.config.gate_samples):  # the gate needs this many samples
+        assert (c.phase == g.WAIT).all()
+        c.step(v, t)
+        t += DT
     assert c.phase[0] == g.LIFT and c.phase[1] == g.WAIT
     # the right leg lifts in sim 0: its lift param rises, the left's does not
     for _ in range(20):
@@ -141,6 +144,63 @@ def test_sensor_timing_changes_gait_timing():
         log = run(controllers.make("table2", 1), delayed(delay), 4.0)
         first_lift.append(next(t for t, p, _, _ in log if p[0] == g.LIFT))
     assert first_lift[1] - first_lift[0] == pytest.approx(0.3, abs=DT + 1e-9)
+
+
+def wait_all(c, t=0.0):
+    while not (c.phase == g.WAIT).all():
+        c.step(np.full((c.nsim, 2), LOW), t)
+        t += DT
+    return t
+
+
+def test_gate_needs_consecutive_samples():
+    """A spike shorter than gate_samples does not lift the leg, and an
+    interrupted run starts counting again."""
+    c = controllers.make("table2", 1, gate_samples=3)
+    t = wait_all(c)
+    for v in (HIGH, HIGH, LOW, HIGH, HIGH):
+        c.step(np.array([[v, LOW]]), t)
+        t += DT
+        assert c.phase[0] == g.WAIT
+    c.step(np.array([[HIGH, LOW]]), t)
+    assert c.phase[0] == g.LIFT
+    with pytest.raises(ValueError, match="gate_samples"):
+        controllers.Table2Config(gate_samples=0)
+    with pytest.raises(ValueError, match="gate_samples"):
+        controllers.Table2Config(gate_samples=2.0)
+
+
+def test_gate_read_during_the_shift():
+    """gate_from < 1: a loaded stance foot lifts the leg already in the
+    shift, not before gate_from of it; the shift's roll and forward blend
+    finish on their own clock during the lift."""
+    c = controllers.make("table2", 2, gate_from=0.8, gate_samples=1)
+    cfg = c.config
+    t, shift_start, lifted, at_end = 0.0, None, [None, None], None
+    while at_end is None:
+        if shift_start is None and (c.phase == g.SHIFT).all():
+            shift_start = t
+        v = np.full((2, 2), LOW)
+        v[0, g.LEFT] = HIGH  # sim 0: the stance foot reads loaded throughout
+        c.step(v, t)
+        for i in range(2):
+            if lifted[i] is None and c.phase[i] == g.LIFT:
+                lifted[i] = t
+        if shift_start is not None and t - shift_start >= cfg.shift_time - 1e-9:
+            at_end = (c.phase.copy(), c.params.copy())
+        t += DT
+    # sim 0 lifts at gate_from of the shift; sim 1 (LOW) never lifts
+    assert lifted[0] - shift_start == pytest.approx(0.8 * cfg.shift_time, abs=DT)
+    assert lifted[1] is None and at_end[0][1] == g.WAIT
+    # at the full shift time sim 0's roll has just reached its target while
+    # the leg is up (lift, swing)
+    phase, params = at_end
+    assert phase[0] in (g.LIFT, g.SWING)
+    assert params[0, g.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
+    assert params[0, g.HR] > cfg.unload + 0.5 * cfg.lift_height
+    assert params[1, g.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
+    with pytest.raises(ValueError, match="gate_from"):
+        controllers.Table2Config(gate_from=1.5)
 
 
 def test_open_loop_ignores_sensors():

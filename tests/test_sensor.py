@@ -65,18 +65,96 @@ def run(model, nstep, force=None):
 SLOW = sensor.SensorParams(ms=0.05, bs=2.0, ks=2.0e4, kn=2.0e14)
 
 
-def test_fpress_equals_touch_exactly():
+def film_load(model, data, site):
+    """Independent oracle for f_press: contact forces on the site's body from
+    contacts whose ray hits the site (the touch rule), projected on the
+    site's z axis, summed, compression positive."""
+    body = model.site_bodyid[site]
+    axis = data.site_xmat[site].reshape(3, 3)[:, 2]
+    total = 0.0
+    for j in range(data.ncon):
+        con = data.contact[j]
+        b = [model.geom_bodyid[g] if g >= 0 else -1 for g in con.geom]
+        if con.efc_address < 0 or body not in b:
+            continue
+        f = np.zeros(6)
+        mujoco.mj_contactForce(model, data, j, f)
+        if f[0] <= 0:
+            continue
+        frame = con.frame.reshape(3, 3)
+        sign = 1.0 if body == b[1] else -1.0
+        ray = -sign * frame[0]
+        hit = mujoco.mju_rayGeom(
+            data.site_xpos[site],
+            data.site_xmat[site],
+            model.site_size[site],
+            con.pos,
+            ray,
+            model.site_type[site],
+            None,
+        )
+        if hit >= 0:
+            total += sign * (frame.T @ f[:3]) @ axis
+    return max(total, 0.0)
+
+
+def test_fpress_is_the_load_through_the_film():
     # the site covers half of the block, the block tips and bounces: contacts
-    # come and go, some inside and some outside the zone
+    # come and go, some inside and some outside the zone, tilted against the
+    # film, with friction
     spec = block_spec(site_size=(0.0125, 0.02, 0.012), site_pos=(0.0125, 0, 0))
     spec.bodies[1].quat = [0.995, 0.07, 0.05, 0]
     spec.bodies[1].pos = [0, 0, 0.05]
     model = spec.compile()
+    data = mujoco.MjData(model)
+    site = model.site("pad").id
+    f_press, want, touch = [], [], []
+    for _ in range(1500):
+        data.xfrc_applied[1, 2] = -8 * (1 + np.sin(20 * data.time))
+        mujoco.mj_step(model, data)
+        f_press.append(data.sensordata[FF("f_press")])
+        touch.append(data.sensordata[-1])
+        want.append(film_load(model, data, site))
+    f_press, want, touch = map(np.array, (f_press, want, touch))
+    assert np.count_nonzero(want) > 1000
+    assert 0 < np.count_nonzero(want != want.max()) and want.max() > 5
+    np.testing.assert_allclose(f_press, want, rtol=1e-12, atol=1e-12)
+    # tilted contacts: not the sum of normal forces (touch)
+    assert np.abs(f_press - touch).max() > 0.05
+
+
+def test_fpress_equals_touch_on_flat_contact():
+    # a level block on a plane: all contact normals along the film's axis
+    model = block_spec().compile()
     out, _ = run(model, 1500, force=lambda t: 8 * (1 + np.sin(20 * t)))
     f_press, touch = out[:, FF("f_press")], out[:, -1]
-    assert np.count_nonzero(touch) > 1000
-    assert 0 < np.count_nonzero(touch != touch.max()) and touch.max() > 5
-    np.testing.assert_array_equal(f_press, touch)
+    assert touch.max() > 20 and np.count_nonzero(touch) > 1400
+    np.testing.assert_allclose(f_press, touch, rtol=1e-9, atol=1e-9)
+
+
+def test_side_squeeze_is_not_load():
+    """A block resting in a 120 deg V-groove on its two bottom edges: the
+    contact normals lean 30 deg, so touch reads about m g / cos 30 deg; the
+    film carries the weight, m g."""
+    spec = block_spec(height=0.03)
+    plane = spec.worldbody.geoms[0]
+    plane.pos = [0, 0, -1]  # out of the way
+    for sign in (1, -1):
+        a = sign * np.radians(30)  # surface rises outward, through y = +-20 mm
+        n = np.array([0, -np.sin(a), np.cos(a)])  # surface normal
+        t = np.array([0, np.cos(a), np.sin(a)])  # up the slope, outward
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.1, 0.05, 0.005],
+            pos=np.array([0, sign * 0.02, 0]) + sign * 0.04 * t - 0.005 * n,
+            quat=[np.cos(a / 2), np.sin(a / 2), 0, 0],
+        )
+    model = spec.compile()
+    out, _ = run(model, 2000)
+    f_press, touch = out[-1, FF("f_press")], out[-1, -1]
+    weight = 1.4 * G
+    assert f_press == pytest.approx(weight, rel=0.02)
+    assert touch > 1.08 * weight
 
 
 @pytest.mark.parametrize("mass", [0.3, 1.4, 2.0])

@@ -5,7 +5,7 @@
 //   sigma = (96/5) (H W Y / L^4) (z^2 - L z)                           (2)
 //   R = R0 (1 + pi sigma),  V_sensor = I R                             (3)
 //
-// f_press follows the rule of MuJoCo's touch sensor. The state (z, v) lives in
+// f_press is the contact load through the film (see press_force). The state (z, v) lives in
 // plugin_state and is advanced in `advance` by an exponential integrator that
 // is exact for the linearised system with the force held over the step, in
 // adaptive sub-steps (step doubling) that resolve the cubic term.
@@ -194,10 +194,17 @@ static const Params* get_params(const mjModel* m, mjData* d, int instance) {
   return &inst->p;
 }
 
-// sum of normal contact forces in the site's zone (MuJoCo's touch rule)
+// load through the film: the contact forces (normal and friction) on the
+// site's body from contacts in the site's zone (MuJoCo's touch rule), summed
+// and projected on the site's z axis (the film normal, pointing into the
+// body), compression positive. On flat ground this is touch's value; side
+// contacts (a foot edge against a bump, height-field prism walls) that squeeze
+// the pad sideways add nothing, as on a real film.
 static mjtNum press_force(const mjModel* m, const mjData* d, int sensor_id) {
   int site = m->sensor_objid[sensor_id];
   int body = m->site_bodyid[site];
+  const mjtNum* xmat = d->site_xmat + 9 * site;
+  mjtNum axis[3] = {xmat[2], xmat[5], xmat[8]};
   mjtNum total = 0;
   for (int j = 0; j < d->ncon; j++) {
     const mjContact* con = d->contact + j;
@@ -206,7 +213,7 @@ static mjtNum press_force(const mjModel* m, const mjData* d, int sensor_id) {
     if (con->efc_address < 0 || (body != b0 && body != b1)) {
       continue;
     }
-    mjtNum f[6], ray[3];
+    mjtNum f[6], ray[3], fw[3];
     mj_contactForce(m, d, j, f);
     if (f[0] <= 0) {
       continue;
@@ -216,13 +223,17 @@ static mjtNum press_force(const mjModel* m, const mjData* d, int sensor_id) {
     if (body == b1) {
       mju_scl3(ray, ray, -1);
     }
-    if (mju_rayGeom(d->site_xpos + 3 * site, d->site_xmat + 9 * site,
-                    m->site_size + 3 * site, con->pos, ray, m->site_type[site],
-                    NULL) >= 0) {
-      total += f[0];
+    if (mju_rayGeom(d->site_xpos + 3 * site, xmat, m->site_size + 3 * site,
+                    con->pos, ray, m->site_type[site], NULL) < 0) {
+      continue;
     }
+    // contact frame rows: normal (geom[0] -> geom[1]), two tangents; the
+    // force acts on geom[1] along +normal
+    mju_mulMatTVec(fw, con->frame, f, 3, 3);
+    mjtNum along = mju_dot3(fw, axis);
+    total += body == b1 ? along : -along;
   }
-  return total;
+  return total > 0 ? total : 0;
 }
 
 // one step of length h with force F held, exact for the system linearised at
