@@ -15,6 +15,8 @@ time; the metrics below use the simulator's state (docs/gait.md):
   exceeds V_REF; bounces and short rocks off the ground in between do not
   end it, a real lift-off of that foot (MIN_AIR_TIME and MIN_LIFT) before
   the crossing does (no delay for that step).
+- landing speed: the swing foot's downward speed over the control tick in
+  which a completed step touches down (the v of the paper's tau_n = W / v).
 - forward progress: torso x travelled (at the fall, for a fallen robot).
 
 Physics runs at the model's 1 ms; the controller every ADC period (10 ms):
@@ -308,6 +310,8 @@ class _Metrics:
         self.pending = np.full((nsim, 2), np.nan)  # touchdown time awaiting V_REF
         self.touchdowns: list[list[float]] = [[] for _ in range(nsim)]
         self.delays: list[list[float]] = [[] for _ in range(nsim)]
+        self.land_speed: list[list[float]] = [[] for _ in range(nsim)]
+        self.z_prev = np.full((nsim, 2), np.nan)
         self.peak = np.zeros((nsim, 2))
         self.was_contact = np.ones((nsim, 2), bool)
         self.x_last = np.zeros(nsim)
@@ -344,6 +348,9 @@ class _Metrics:
         for i, j in zip(*np.nonzero(step), strict=True):
             self.touchdowns[i].append(t)
             self.pending[i, j] = t
+            # downward foot speed over the tick that ended in contact
+            self.land_speed[i].append((self.z_prev[i, j] - foot_z[i, j]) / self.period)
+        self.z_prev = foot_z.copy()
         cross = ~np.isnan(self.pending) & (v > self.v_ref) & live[:, None]
         for i, j in zip(*np.nonzero(cross), strict=True):
             self.delays[i].append(t - self.pending[i, j])
@@ -369,6 +376,7 @@ class _Metrics:
             "distance_m": x - x_start,
             "mean_step_s": np.array([mean(np.diff(td)) for td in self.touchdowns]),
             "mean_transit_delay_s": np.array([mean(d) for d in self.delays]),
+            "mean_land_speed_m_s": np.array([mean(v) for v in self.land_speed]),
             "peak_force_l_n": self.peak[:, 0].copy(),
             "peak_force_r_n": self.peak[:, 1].copy(),
         }

@@ -17,6 +17,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--nthread", type=int, default=0)
+    ap.add_argument("--duration", type=float, default=10.0, help="[s]")
     ap.add_argument("--presets", nargs="+", default=PRESETS, choices=PRESETS)
     ap.add_argument(
         "--set",
@@ -44,6 +45,7 @@ def main() -> None:
                 terrain=name,
                 controller=ctl,
                 adc=ADCConfig(noise=0.005),
+                duration=a.duration,
                 controller_config=over[ctl] or None,
             )
             s = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread).summary()
