@@ -96,7 +96,7 @@ def _feed(force_v_z):
             np.array([1.0]),
             np.array([True]),
         )
-    return m.touchdowns[0], m.delays[0]
+    return m.touchdowns[0], m.delays[0], m.land_speed[0]
 
 
 def _air(n=10, rise=0.01):
@@ -113,7 +113,7 @@ def test_transit_delay_survives_rock_off():
     ticks = _step()
     ticks += [(3.0, 0.5, 0.0)] * 3 + _air(5, rise=0.001)
     ticks += [(6.0, 0.6, 0.0)] * 10 + [(12.0, 0.8, 0.0)] * 2
-    td, delays = _feed(ticks)
+    td, delays, _ = _feed(ticks)
     assert td == [pytest.approx(0.15)]
     assert delays == [pytest.approx(0.18)]  # crossing at tick 33
 
@@ -122,9 +122,18 @@ def test_transit_delay_dropped_on_real_lift():
     # the landed foot never reaches V_REF and lifts again for a step: no delay
     ticks = _step() + [(3.0, 0.5, 0.0)] * 5 + _air()
     ticks += [(12.0, 0.8, 0.0)] * 2
-    td, delays = _feed(ticks)
+    td, delays, _ = _feed(ticks)
     assert len(td) == 2 and len(delays) == 1  # only the second touchdown's
     assert delays[0] == pytest.approx(0.0)
+
+
+def test_landing_speed():
+    # lift 10 mm, then down at 2 mm per 10 ms tick: touchdown at 0.2 m/s
+    down = [(0.0, 0.45, 0.01 - 0.002 * i) for i in range(1, 5)]
+    ticks = _step() + down + [(5.0, 0.6, 0.0)] * 3
+    td, _, speed = _feed(ticks)
+    assert len(td) == 1
+    assert speed == [pytest.approx(0.2)]  # (2 mm - 0 mm) / 10 ms
 
 
 def test_fall_definition_thresholds():
