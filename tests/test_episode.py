@@ -25,6 +25,7 @@ def test_metrics_and_trace(short):
         "distance_m",
         "mean_step_s",
         "mean_transit_delay_s",
+        "mean_land_speed_m_s",
         "peak_force_l_n",
         "peak_force_r_n",
     ):
