@@ -130,7 +130,9 @@ class Sequencer(abc.ABC):
     the front one; back to the stable position.
 
     Subclasses define gate(v_adc, t) -> (nsim,) bool: may the swing leg lift
-    now (the sims in WAIT only are read). A subclass that sets `guided`
+    now. It is called every tick; its value is read for the sims in WAIT
+    and, from `gate_from` (a config field, default 1) of the shift on, in
+    SHIFT. A subclass that sets `guided`
     defines touched(v_swing, base) -> (nsim,) bool: the swing foot's sample
     against its unloaded level (the mean over SWING); after DOWN it keeps
     lowering the foot (PROBE, `probe_speed` down to `probe_depth` below the
