@@ -407,15 +407,62 @@ class Progress:
             self.stream.flush()
 
 
+def earlier_run(out: Path) -> str | None:
+    """Why directory `out` is not an earlier run's output (None: it is one,
+    so --force may replace it): its entries must be only the files a run
+    writes, among them a summary.json of this program."""
+    from khr3hv import plots
+
+    allowed = {"recording.rrd", "summary.json", *plots.FILES}
+    entries = sorted(p.name for p in out.iterdir())
+    extra = [n for n in entries if n not in allowed or not (out / n).is_file()]
+    if extra:
+        return f"it holds {extra[0]!r}, which a run does not write"
+    if "summary.json" not in entries:
+        return "it has no summary.json"
+    try:
+        s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return "its summary.json is not a khr3hv run summary"
+    ok = (
+        isinstance(s, dict)
+        and isinstance(s.get("scenario"), dict)
+        and isinstance(s.get("versions"), dict)
+        and "khr3hv" in s["versions"]
+        and isinstance(s.get("files"), list)
+        and set(entries) <= {f for f in s["files"] if isinstance(f, str)}
+    )
+    return None if ok else "its summary.json is not a khr3hv run summary"
+
+
+def _replaceable(out: Path) -> None:
+    """Refuse --force on anything but an earlier run's output directory."""
+    if out.is_symlink() or not out.is_dir():
+        raise ScenarioError(f"--out {str(out)!r} exists and is not a directory")
+    here = Path.cwd().resolve()
+    target = out.resolve()
+    if target == here or target in here.parents:
+        raise ScenarioError(
+            f"--out {str(out)!r} is the current directory or holds it: "
+            "--force never replaces it; choose a new directory"
+        )
+    why = earlier_run(out)
+    if why is not None:
+        raise ScenarioError(
+            f"--force: {str(out)!r} is not an earlier khr3hv run ({why}); it "
+            "was left untouched: pass --out NEW_DIR, or remove it yourself"
+        )
+
+
 def _target_dir(args, name: str) -> Path:
     out = Path(args.out) if args.out else Path("runs") / name
-    if out.exists() and not args.force:
-        raise ScenarioError(
-            f"output directory {str(out)!r} exists: pass --out NEW_DIR, or --force "
-            "to replace it"
-        )
-    if out.exists() and not out.is_dir():
-        raise ScenarioError(f"--out {str(out)!r} exists and is not a directory")
+    if out.is_symlink() or out.exists():
+        if not args.force:
+            raise ScenarioError(
+                f"output directory {str(out)!r} exists: pass --out NEW_DIR, or "
+                "--force to replace it (only an earlier run's output)"
+            )
+        _replaceable(out)
     return out
 
 
@@ -489,9 +536,16 @@ def execute(
             json.dump(summary, f, indent=2)
             f.write("\n")
         old = None
-        if out.exists():
+        if out.is_symlink() or out.exists():
             if not force:
                 raise ScenarioError(f"output directory {str(out)!r} appeared meanwhile")
+            # checked again: it may have changed while the episode ran
+            _replaceable(out)
+            print(
+                f"khr3hv run: --force: replacing the earlier run in {str(out)!r} "
+                f"({', '.join(sorted(p.name for p in out.iterdir()))})",
+                file=sys.stderr,
+            )
             old = out.with_name(f".{out.name}.old-{os.getpid()}")
             out.rename(old)
         tmp.rename(out)
@@ -600,7 +654,9 @@ def register(sub) -> None:
     p.add_argument("--name", help="run name (default <terrain>-<controller>-s<seed>)")
     p.add_argument("--out", help="output directory (default runs/<name>)")
     p.add_argument(
-        "--force", action="store_true", help="replace an existing output directory"
+        "--force",
+        action="store_true",
+        help="replace an earlier run's output directory (nothing else)",
     )
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument(

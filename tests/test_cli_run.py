@@ -80,9 +80,17 @@ def test_default_name_no_rerun_and_refusal(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "exists" in err and "--force" in err and "--out" in err
     assert marker.read_text() == "keep"
-    # --force replaces it as a whole
+    # --force refuses: a file a run does not write makes it not an earlier run
+    assert main([*argv, "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "not an earlier khr3hv run" in err and "'mine.txt'" in err
+    assert marker.read_text() == "keep"
+    assert json.loads((out / "summary.json").read_text()) == first
+    # an earlier run's own files: --force replaces it as a whole, and says so
+    marker.unlink()
     assert main([*argv, "--force"]) == 0
-    assert not marker.exists()
+    err = capsys.readouterr().err
+    assert "replacing the earlier run" in err and "summary.json" in err
     assert (out / "summary.json").exists()
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == [out.name]
 
@@ -93,6 +101,87 @@ def test_existing_out_refused(tmp_path, capsys):
     assert main(["run", "--duration", "1", "--no-rerun", "--out", str(d)]) == 2
     assert "exists" in capsys.readouterr().err
     assert list(d.iterdir()) == []
+
+
+def _tree(d):
+    """Every path under d with its bytes (None for a directory) and mtime."""
+    return {
+        str(p.relative_to(d)): (
+            p.read_bytes() if p.is_file() else None,
+            p.stat().st_mtime_ns,
+        )
+        for p in sorted(d.rglob("*"))
+    }
+
+
+def _fake_run(d, summary=None, extra=()):
+    """A directory shaped like an earlier --no-rerun run's output."""
+    d.mkdir()
+    files = ["feet.png", "legs_x.png", "summary.json"]
+    s = {"scenario": {}, "versions": {"khr3hv": "0"}, "files": files}
+    (d / "summary.json").write_text(json.dumps(s if summary is None else summary))
+    for n in ("feet.png", "legs_x.png", *extra):
+        (d / n).write_bytes(b"png")
+    return d
+
+
+@pytest.mark.parametrize("case", ["thesis", "empty", "foreign-summary", "bad-json"])
+def test_force_never_replaces_a_foreign_directory(tmp_path, capsys, case):
+    d = tmp_path / "work"
+    if case == "thesis":
+        d.mkdir()
+        (d / "thesis.tex").write_text("\\documentclass{book}")
+        (d / "chapters").mkdir()
+        (d / "chapters" / "one.tex").write_text("chapter one")
+    elif case == "empty":
+        d.mkdir()
+    elif case == "foreign-summary":
+        _fake_run(d, summary={"steps": 3, "files": ["summary.json"]})
+    else:
+        _fake_run(d)
+        (d / "summary.json").write_text("{not json")
+    before, around = _tree(d), sorted(tmp_path.iterdir())
+    argv = ["run", "--duration", "1", "--no-rerun", "--quiet", "--out", str(d)]
+    assert main([*argv, "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "khr3hv run: error: --force:" in err and "not an earlier khr3hv run" in err
+    assert "untouched" in err and "Traceback" not in err
+    assert _tree(d) == before and sorted(tmp_path.iterdir()) == around
+
+
+def test_force_refuses_the_current_directory(tmp_path, monkeypatch, capsys):
+    # even one that looks like an earlier run: the cwd is never deleted
+    d = _fake_run(tmp_path / "r")
+    before = _tree(tmp_path)
+    monkeypatch.chdir(d)
+    for out in (".", "..", str(d)):
+        argv = ["run", "--duration", "1", "--no-rerun", "--quiet", "--out", out]
+        assert main([*argv, "--force"]) == 2, out
+        err = capsys.readouterr().err
+        assert "current directory" in err and "Traceback" not in err, err
+    assert _tree(tmp_path) == before
+
+
+def test_force_rechecks_after_the_episode(tmp_path, monkeypatch, capsys):
+    # a file saved into the old run while the episode runs keeps it
+    from khr3hv import episode
+
+    d = _fake_run(tmp_path / "r")
+    real = episode.run
+
+    def run_and_save(*a, **k):
+        (d / "notes.txt").write_text("mine")
+        return real(*a, **k)
+
+    monkeypatch.setattr(episode, "run", run_and_save)
+    before = _tree(d)
+    argv = ["run", "--duration", "0.1", "--no-rerun", "--no-plots", "--quiet"]
+    assert main([*argv, "--out", str(d), "--force"]) == 2
+    assert "'notes.txt'" in capsys.readouterr().err
+    after = _tree(d)
+    assert after.pop("notes.txt")[0] == b"mine"
+    assert after == before
+    assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no temporary left
 
 
 def test_bad_option_exit_code(tmp_path, capsys):
