@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from khr3hv.episode import CONTACT_FORCE, MIN_AIR_TIME
+from khr3hv.fit import TIME_MAX, VOLTS_MAX
 
 BANNER = "# khr3hv-analyzer"
 HEADER = "t_us,adc_l,adc_r"
@@ -48,6 +49,15 @@ ADC_MARGIN = 2  # counts above the unloaded level for contact in ADC logs
 PLATEAU = 0.9  # fraction of a contact's peak rise that ends loading
 SIDES = ("left", "right")
 _WRAP = 1 << 32  # micros() is an unsigned 32-bit counter
+# a backward jump is the micros() wrap only if the step across it is at most
+# this long (or 10 typical steps): a reset lands far from 2^32 us
+WRAP_GAP_S = 1.0
+# banner fields that change the volts: (low, high, integer, unit)
+BANNER_LIMITS = {
+    "adc_bits": (1, 24, True, ""),
+    "adc_ref_v": (0.0, VOLTS_MAX, False, " V"),
+}
+VOLTS_COLUMNS = ("t_s", "v_l", "v_r")
 
 
 # ---------------------------------------------------------------- parsing
@@ -81,6 +91,28 @@ def parse_row(line: str, adc_bits: int = ADC_BITS) -> tuple[int, int, int] | Non
     if not (0 <= t < _WRAP and 0 <= a <= top and 0 <= b <= top):
         return None
     return t, a, b
+
+
+def check_banner(line: str, where: str = "") -> dict[str, float]:
+    """parse_banner(line), with the fields of BANNER_LIMITS checked: a value
+    that is not a number in range is an error naming the field."""
+    meta = parse_banner(line)
+    raw = dict(t.partition("=")[::2] for t in line[len(BANNER) :].split() if "=" in t)
+    for k, (lo, hi, integer, unit) in BANNER_LIMITS.items():
+        if k not in raw:
+            continue
+        v = meta.get(k, math.nan)
+        if integer:
+            ok = math.isfinite(v) and v == int(v) and lo <= v <= hi
+            allowed = f"an integer in [{lo}, {hi}]"
+        else:
+            ok = math.isfinite(v) and lo < v <= hi
+            allowed = f"in ({lo:g}, {hi:g}]{unit}"
+        if not ok:
+            raise ValueError(
+                f"{where}banner {k} = {raw[k]} is out of range: must be {allowed}"
+            )
+    return meta
 
 
 # ---------------------------------------------------------------- writing
@@ -280,10 +312,17 @@ class Log:
     meta: dict = field(default_factory=dict)
 
 
+def _g(x: float) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
+
+
 def load_csv(path: str | os.PathLike) -> Log:
     """An analyzer CSV (header t_us,adc_l,adc_r) or a voltage CSV (header
-    t_s,v_l,v_r). The micros() wrap is undone; time running backwards
-    otherwise is an error naming the line."""
+    t_s,v_l,v_r). The micros() wrap is undone (a jump back from within
+    max(WRAP_GAP_S, 10 typical steps) of 2^32 us); time running backwards
+    otherwise is an error naming the line, as are volts-CSV values that are
+    not finite or out of range and out-of-range banner fields
+    (BANNER_LIMITS)."""
     path = Path(path)
     meta: dict = {}
     rows: list[tuple] = []
@@ -295,7 +334,7 @@ def load_csv(path: str | os.PathLike) -> Log:
                 continue
             if s.startswith("#"):
                 if s.startswith(BANNER):
-                    meta.update(parse_banner(s))
+                    meta.update(check_banner(s, f"{path.name}: line {n}: "))
                 continue
             if header is None:
                 header = s.replace(" ", "")
@@ -313,6 +352,13 @@ def load_csv(path: str | os.PathLike) -> Log:
                 except ValueError:
                     r = None
                 r = r if r is not None and len(r) == 3 else None
+                for col, x in zip(VOLTS_COLUMNS, r or (0, 0, 0), strict=True):
+                    lim, unit = (TIME_MAX, "s") if col == "t_s" else (VOLTS_MAX, "V")
+                    if not (math.isfinite(x) and abs(x) <= lim):
+                        raise ValueError(
+                            f"{path.name}: line {n}: {col} = {x!r} is out of range: "
+                            f"must be a finite number in [{_g(-lim)}, {_g(lim)}] {unit}"
+                        )
             if r is None:
                 raise ValueError(f"{path.name}: line {n}: malformed row {s!r}")
             rows.append((n, *r))
@@ -320,10 +366,21 @@ def load_csv(path: str | os.PathLike) -> Log:
         raise ValueError(f"{path.name}: needs at least 2 data rows, has {len(rows)}")
     a = np.array([r[1:] for r in rows], dtype=float)
     lines = [r[0] for r in rows]
+    why = ""
     if header == HEADER:
         t_us = a[:, 0].astype(np.int64)
         d = np.diff(t_us)
-        d = np.where(d < -(_WRAP // 2), d + _WRAP, d)
+        fwd = d[d > 0]
+        gap = max(WRAP_GAP_S * 1e6, 10 * float(np.median(fwd)) if len(fwd) else 0)
+        # only a jump from near 2^32 us to near 0 is the counter wrapping
+        d = np.where((d < 0) & (d + _WRAP <= gap), d + _WRAP, d)
+        back = np.flatnonzero(d < 0)
+        if len(back):
+            i = back[0]
+            why = (
+                f": back from {t_us[i]} to {t_us[i + 1]} us, not a micros() wrap "
+                f"(that would be a step of {(d[i] + _WRAP) * 1e-6:.6g} s)"
+            )
         bits = int(meta.get("adc_bits", ADC_BITS))
         ref = float(meta.get("adc_ref_v", ADC_REF_V))
         counts = a[:, 1:].astype(np.int64)
@@ -335,8 +392,9 @@ def load_csv(path: str | os.PathLike) -> Log:
     bad = np.flatnonzero(d <= 0)
     if len(bad):
         raise ValueError(
-            f"{path.name}: line {lines[bad[0] + 1]}: time does not increase "
-            "(device reset mid-log? split the file there)"
+            f"{path.name}: line {lines[bad[0] + 1]}: time does not increase"
+            f"{why if d[bad[0]] < 0 else ''}; device reset mid-log? split the file "
+            "there"
         )
     return Log(t=t - t[0], v=v, counts=counts, lsb=lsb, label=path.name, meta=meta)
 

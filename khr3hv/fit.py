@@ -26,6 +26,12 @@ import numpy as np
 
 from khr3hv.sensor import SensorParams, deflection, readout, steady_state
 
+# data limits: a sensor readout [V] within +-VOLTS_MAX (far beyond any
+# supply), forces [N] in [0, FORCE_MAX] (a high-force A201 reads 4448 N),
+# times [s] within +-TIME_MAX
+VOLTS_MAX = 50.0
+FORCE_MAX = 1e4
+TIME_MAX = 1e6
 STATIC_FREE = ("r0", "pi", "kn")
 DYNAMIC_FREE = ("r0", "pi", "kn", "ms", "bs")
 # bounds of each fittable field

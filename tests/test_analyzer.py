@@ -152,6 +152,82 @@ def test_load_csv_errors(tmp_path):
         analyzer.load_csv(p)
 
 
+def _micros(path, times, banner=""):
+    rows = "".join(f"{t},100,101\n" for t in times)
+    path.write_text(f"{banner}{analyzer.HEADER}\n{rows}")
+    return path
+
+
+def test_only_a_real_wrap_is_unwrapped(tmp_path, capsys):
+    from khr3hv import cli
+
+    # a wrap with a 0.5 s gap across it (dropped samples) is still one
+    top = (1 << 32) - 400_000
+    log = analyzer.load_csv(_micros(tmp_path / "w.csv", [top - 10_000, top, 100_000]))
+    np.testing.assert_allclose(log.t, [0, 0.01, 0.51])
+    # a reset from 3.0e9 us to 5 us is not: 500 rows each side
+    before = [3_000_000_000 + 10_000 * k for k in range(500)]
+    after = [5 + 10_000 * k for k in range(500)]
+    p = _micros(tmp_path / "reset.csv", before + after)
+    with pytest.raises(ValueError, match=r"line 502: time does not increase: back"):
+        analyzer.load_csv(p)
+    assert cli.main(["analyze", str(p)]) == 2
+    out, err = capsys.readouterr()
+    assert "not a micros() wrap" in err and "3004990000 to 5 us" in err
+    assert "samples" not in out
+    # nor a jump back that lands far from 0
+    near = [(1 << 32) - 20_000, (1 << 32) - 10_000, 3_000_000]
+    with pytest.raises(ValueError, match="line 4: time does not increase"):
+        analyzer.load_csv(_micros(tmp_path / "far.csv", near))
+
+
+@pytest.mark.parametrize(
+    "col, value",
+    [(c, v) for c in (0, 1, 2) for v in ("nan", "inf", "-inf", "1e308")]
+    + [(0, "2e6"), (1, "51"), (2, "-60")],
+)
+def test_volts_csv_rejects_non_finite_and_huge(tmp_path, col, value):
+    rows = [["0", "0.5", "0.5"], ["0.01", "0.5", "0.5"], ["0.02", "0.5", "0.5"]]
+    rows[1][col] = value
+    p = tmp_path / "v.csv"
+    p.write_text("t_s,v_l,v_r\n" + "".join(",".join(r) + "\n" for r in rows))
+    name = ("t_s", "v_l", "v_r")[col]
+    rng = "[-1e6, 1e6] s" if col == 0 else "[-50, 50] V"
+    with pytest.raises(ValueError) as e:
+        analyzer.load_csv(p)
+    msg = str(e.value)
+    assert msg.startswith(f"v.csv: line 3: {name} = ") and rng in msg, msg
+    assert "is out of range: must be a finite number in" in msg
+
+
+@pytest.mark.parametrize(
+    "field, value, allowed",
+    [
+        ("adc_ref_v", "nan", "in (0, 50] V"),
+        ("adc_ref_v", "-5", "in (0, 50] V"),
+        ("adc_ref_v", "0", "in (0, 50] V"),
+        ("adc_ref_v", "inf", "in (0, 50] V"),
+        ("adc_ref_v", "five", "in (0, 50] V"),
+        ("adc_bits", "0", "an integer in [1, 24]"),
+        ("adc_bits", "10.5", "an integer in [1, 24]"),
+        ("adc_bits", "nan", "an integer in [1, 24]"),
+    ],
+)
+def test_bad_banner_field_is_named(tmp_path, capsys, field, value, allowed):
+    from khr3hv import cli
+
+    banner = f"{analyzer.BANNER} 1 rate_hz=100 {field}={value}\n"
+    p = _micros(tmp_path / "b.csv", [0, 10_000, 20_000], banner)
+    with pytest.raises(ValueError) as e:
+        analyzer.load_csv(p)
+    assert str(e.value) == (
+        f"b.csv: line 1: banner {field} = {value} is out of range: must be {allowed}"
+    )
+    assert cli.main(["analyze", str(p)]) == 2
+    out, err = capsys.readouterr()
+    assert f"banner {field} = {value}" in err and out == ""
+
+
 def _trace(period=0.01, dur=4.0, *, steps, v0=0.455, v_stance=0.85, ramp=0.08):
     """One foot: in contact at the start, then for each (lift, land) a swing;
     after landing V ramps linearly from v0 to v_stance over `ramp` s."""
