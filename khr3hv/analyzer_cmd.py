@@ -215,6 +215,13 @@ def _fit(args) -> int:
     except (OSError, ValueError) as e:
         return _err(str(e))
     print(res.report())
+    bad = res.not_finite()
+    if bad:
+        # an undetermined fit: writing it would pass +-inf on as a preset
+        return _err(
+            f"the fit is not determined ({bad}); nothing written: give data "
+            "that constrains every free field, or fewer --free fields"
+        )
     if args.out:
         fit.write_sensor_toml(
             res.params,

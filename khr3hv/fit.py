@@ -61,6 +61,48 @@ class FitData:
     comments: tuple[str, ...] = ()
 
 
+# allowed range and unit of each data column
+LIMITS = {
+    "t_s": (-TIME_MAX, TIME_MAX, "s"),
+    "force_n": (0.0, FORCE_MAX, "N"),
+    "v_out": (-VOLTS_MAX, VOLTS_MAX, "V"),
+}
+
+
+def _g(x: float) -> str:
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
+
+
+def _check_value(col: str, x: float, name: str) -> None:
+    lo, hi, unit = LIMITS[col]
+    if not (math.isfinite(x) and lo <= x <= hi):
+        raise ValueError(
+            f"{name} = {x!r} is out of range: must be a finite number in "
+            f"[{_g(lo)}, {_g(hi)}] {unit}"
+        )
+
+
+def check_data(data: FitData) -> None:
+    """Every value finite and within LIMITS, columns of equal length, time
+    increasing: an error naming the column and index."""
+    cols = {"force_n": data.force, "v_out": data.v}
+    if data.kind == "dynamic":
+        cols["t_s"] = data.t
+    elif data.kind != "static":
+        raise ValueError(f"kind = {data.kind!r}: must be 'static' or 'dynamic'")
+    n = len(data.v)
+    for col, a in cols.items():
+        a = np.asarray(a, float)
+        if a.shape != (n,):
+            raise ValueError(f"{col} has shape {a.shape}; expected ({n},)")
+        lo, hi, _ = LIMITS[col]
+        bad = np.flatnonzero(~(np.isfinite(a) & (a >= lo) & (a <= hi)))
+        if len(bad):
+            _check_value(col, float(a[bad[0]]), f"{col}[{bad[0]}]")
+    if data.kind == "dynamic" and np.any(np.diff(data.t) <= 0):
+        raise ValueError("column t_s must increase")
+
+
 def load_data(path: str | os.PathLike) -> FitData:
     """A CSV with header force_n,v_out (static table) or t_s,force_n,v_out
     (time series); lines starting with # are comments."""
@@ -88,8 +130,10 @@ def load_data(path: str | os.PathLike) -> FitData:
                 r = [float(x) for x in s.split(",")]
             except ValueError:
                 r = []
-            if len(r) != len(header) or not all(map(math.isfinite, r)):
+            if len(r) != len(header):
                 raise ValueError(f"{path.name}: line {n}: malformed row {s!r}")
+            for col, x in zip(header, r, strict=True):
+                _check_value(col, x, f"{path.name}: line {n}: {col}")
             rows.append(r)
     if header is None:
         raise ValueError(f"{path.name}: no header line")
@@ -100,8 +144,6 @@ def load_data(path: str | os.PathLike) -> FitData:
         if np.any(np.diff(a[:, 0]) <= 0):
             raise ValueError(f"{path.name}: column t_s must increase")
         data = FitData("dynamic", a[:, 1], a[:, 2], a[:, 0], tuple(comments))
-    if np.any(data.force < 0):
-        raise ValueError(f"{path.name}: column force_n must be >= 0 N")
     return data
 
 
@@ -174,6 +216,15 @@ class FitResult:
     n: int
     message: str
 
+    def not_finite(self) -> str | None:
+        """What of the fitted values, standard errors and residual RMS is not
+        finite (None: all are), e.g. an undetermined field's error."""
+        items = [(f"{k} = {v!r}", v) for k, v in self.values.items()]
+        items += [(f"std err of {k} = {e!r}", e) for k, e in self.stderr.items()]
+        items.append((f"residual rms = {self.rms!r}", self.rms))
+        bad = [s for s, x in items if not math.isfinite(x)]
+        return ", ".join(bad) or None
+
     def report(self) -> str:
         lines = [
             f"{self.kind} fit of {', '.join(self.free)} on {self.n} points "
@@ -204,6 +255,7 @@ def fit(
     from scipy.optimize import least_squares
 
     base = base or SensorParams()
+    check_data(data)
     free = tuple(free or (STATIC_FREE if data.kind == "static" else DYNAMIC_FREE))
     bad = [k for k in free if k not in BOUNDS]
     if bad:

@@ -96,8 +96,68 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(ValueError, match="header"):
         fit.load_data(p)
     p.write_text("force_n,v_out\n-1,0.5\n")
-    with pytest.raises(ValueError, match="force_n must be >= 0"):
+    with pytest.raises(ValueError, match=r"line 2: force_n = -1.0 is out of range"):
         fit.load_data(p)
+
+
+@pytest.mark.parametrize(
+    "col, value, allowed",
+    [
+        (c, v, a)
+        for c, a in (
+            ("t_s", "[-1e6, 1e6] s"),
+            ("force_n", "[0, 10000] N"),
+            ("v_out", "[-50, 50] V"),
+        )
+        for v in ("nan", "inf", "-inf", "1e300")
+    ]
+    + [("force_n", "2e4", "[0, 10000] N"), ("v_out", "-51", "[-50, 50] V")],
+)
+def test_non_finite_or_huge_data_is_named(tmp_path, col, value, allowed):
+    rows = [{"t_s": f"{k * 1e-6:g}", "force_n": "1", "v_out": "0.5"} for k in range(6)]
+    rows[3][col] = value
+    cols = ("t_s", "force_n", "v_out")
+    p = tmp_path / "d.csv"
+    p.write_text(
+        ",".join(cols)
+        + "\n"
+        + "".join(",".join(r[c] for c in cols) + "\n" for r in rows)
+    )
+    with pytest.raises(ValueError) as e:
+        fit.load_data(p)
+    assert str(e.value) == (
+        f"d.csv: line 5: {col} = {float(value)!r} is out of range: must be a "
+        f"finite number in {allowed}"
+    )
+    # the Python API checks arrays too, naming the index
+    force = np.linspace(0, 10, 6)
+    v = fit.model_static(SensorParams(), force)
+    v[4] = float(value) if col == "v_out" else 1e300
+    with pytest.raises(ValueError, match=r"v_out\[4\] = .* is out of range"):
+        fit.fit(fit.FitData("static", force, v))
+
+
+def test_cli_never_writes_an_undetermined_fit(tmp_path, capsys):
+    from khr3hv import cli
+
+    big = tmp_path / "big.csv"
+    rows = "".join(f"{f},{0.45 + 0.01 * f}\n" for f in range(7))
+    big.write_text("force_n,v_out\n" + rows + "7,1e300\n")
+    outs = [tmp_path / "p.toml", tmp_path / "p.json", tmp_path / "p.png"]
+    opts = ["--out", str(outs[0]), "--json", str(outs[1]), "--plot", str(outs[2])]
+    assert cli.main(["fit", str(big), *opts]) == 2
+    err = capsys.readouterr().err
+    assert "line 9: v_out = 1e+300 is out of range" in err
+    # unloaded readings only: pi and kn are not determined (+-inf errors)
+    flat = tmp_path / "flat.csv"
+    flat.write_text("force_n,v_out\n" + "".join(f"0,0.45{k}\n" for k in range(6)))
+    assert cli.main(["fit", str(flat), *opts]) == 2
+    out, err = capsys.readouterr()
+    assert "std err" in out  # the report is still shown
+    assert "not determined" in err and "std err of pi = inf" in err
+    assert "nothing written" in err
+    assert not any(p.exists() for p in outs)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.csv", "flat.csv"]
 
 
 def test_cli_fit_writes_preset_and_plot(tmp_path, capsys):
