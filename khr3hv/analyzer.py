@@ -192,14 +192,16 @@ def record_stream(
     max_rows: int | None = None,
     on_row: Callable[[float, float, float], None] | None = None,
     clock: Callable[[], float] = time.monotonic,
+    stats: RecordStats | None = None,
 ) -> RecordStats:
     """Copy rows from readline() (bytes of one line, b"" on a read timeout)
     into writer until duration [s] / max_rows, or until readline raises
     (a vanished port: stats.disconnected, stats.error). on_row gets
-    (t [s], V_left, V_right) of each row."""
+    (t [s], V_left, V_right) of each row. stats, if given, is filled in
+    place, so a caller interrupted (Ctrl-C) still has the counts so far."""
     import serial
 
-    stats = RecordStats()
+    stats = RecordStats() if stats is None else stats
     bits, ref = ADC_BITS, ADC_REF_V
     start = clock()
     partial = b""
@@ -260,8 +262,10 @@ def record(
     max_rows: int | None = None,
     on_row: Callable[[float, float, float], None] | None = None,
     timeout: float = 0.2,
+    stats: RecordStats | None = None,
 ) -> RecordStats:
-    """Record the analyzer on serial `port` into a new CSV `out`.
+    """Record the analyzer on serial `port` into a new CSV `out` (stats as
+    for record_stream).
 
     The output is created before the port is opened, so an existing file
     fails fast and is never touched. A port that cannot be opened raises
@@ -287,12 +291,24 @@ def record(
                 duration=duration,
                 max_rows=max_rows,
                 on_row=on_row,
+                stats=stats,
             )
     finally:
         try:
             ser.close()
         except (serial.SerialException, OSError):
             pass
+
+
+def count_rows(path: str | os.PathLike) -> int:
+    """The data rows in a recorded file: lines other than blank ones,
+    comments and the header."""
+    n = 0
+    with open(path, encoding="ascii", errors="replace") as f:
+        for line in f:
+            s = line.strip()
+            n += bool(s) and not s.startswith("#") and s != HEADER
+    return n
 
 
 # ---------------------------------------------------------------- loading

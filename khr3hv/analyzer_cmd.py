@@ -129,12 +129,13 @@ def _record(args) -> int:
         )
         stats = analyzer.RecordStats()
         try:
-            stats = analyzer.record(
+            analyzer.record(
                 args.port,
                 args.out,
                 baud=args.baud,
                 duration=args.duration,
                 on_row=on_row,
+                stats=stats,
             )
         except KeyboardInterrupt:
             stats.error = None
@@ -142,6 +143,9 @@ def _record(args) -> int:
         finally:
             if rec is not None:
                 rec.flush()
+        # the file is the truth: an interrupt can fall between a row's write
+        # and its count
+        stats.rows = analyzer.count_rows(args.out)
     except (OSError, ValueError) as e:
         return _err(str(e))
     print(

@@ -109,6 +109,54 @@ def test_record_malformed_and_disconnect(tmp_path):
     np.testing.assert_allclose(got[0][1], rows[0][1] * 5.0 / 1024)
 
 
+class _FakeSerial:
+    """A port that sends the fixture's banner, header, one garbage line and
+    `rows` rows, then its user presses Ctrl-C."""
+
+    rows = 50
+
+    def __init__(self, *a, **k):
+        lines, _ = _fixture_rows()
+        self.lines = [s.encode() + b"\n" for s in lines[:2]] + [b"9,9\n"]
+        self.lines += [s.encode() + b"\n" for s in lines[2 : 2 + self.rows]]
+
+    def readline(self):
+        if not self.lines:
+            raise KeyboardInterrupt
+        return self.lines.pop(0)
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("where", ["reading", "between write and count"])
+def test_record_ctrl_c_reports_the_rows_in_the_file(
+    tmp_path, monkeypatch, capsys, where
+):
+    import serial
+
+    from khr3hv import cli
+
+    monkeypatch.setattr(serial, "Serial", _FakeSerial)
+    if where != "reading":
+        # Ctrl-C just after the 50th row reached the file
+        row = analyzer.LogWriter.row
+
+        def row_then_interrupt(self, *a):
+            row(self, *a)
+            if self.rows == 50:
+                raise KeyboardInterrupt
+
+        monkeypatch.setattr(analyzer.LogWriter, "row", row_then_interrupt)
+        monkeypatch.setattr(_FakeSerial, "rows", 60)
+    out = tmp_path / "rec.csv"
+    assert cli.main(["record", "--port", "fake", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert len(analyzer.load_csv(out).t) == 50 == analyzer.count_rows(out)
+    assert "stopped" in err
+    assert f"50 rows written to {out}; 1 malformed lines skipped" in err, err
+
+
 def test_record_port_missing_keeps_no_file(tmp_path):
     out = tmp_path / "rec.csv"
     with pytest.raises(OSError, match="cannot open serial port"):
