@@ -38,6 +38,7 @@ import numpy as np
 
 from khr3hv import controllers, robot, scene, terrains
 from khr3hv.mcu import MCU, ADCConfig
+from khr3hv.scenario import check_run, check_ticks
 from khr3hv.sensor import DEFAULT_PRESET, NOUT, OUTPUTS
 
 FALL_HEIGHT_FRACTION = 0.6
@@ -181,6 +182,14 @@ _UNSTABLE = tuple(
 )
 
 
+def _check(config: EpisodeConfig, seeds: Sequence[int]) -> list[int]:
+    """The seeds as ints, after checking them and config's run fields with
+    the CLI's limits (khr3hv.scenario.RUN_FIELDS): ValueError naming them."""
+    for k in ("duration", "perturb_xy", "perturb_yaw", "vary_terrain_seed"):
+        check_run(k, getattr(config, k), "EpisodeConfig.")
+    return [check_run("seed", s, name=f"seeds[{i}]") for i, s in enumerate(seeds)]
+
+
 def run(
     config: EpisodeConfig | None = None,
     seeds: Sequence[int] = (0,),
@@ -196,9 +205,13 @@ def run(
     raises or warns of an unstable state (NaN/huge qpos, qvel, qacc) is marked
     `diverged`, is no longer stepped, and keeps its metrics up to then; one that
     warns otherwise (e.g. contact buffer full) is marked `warned`.
+
+    config's duration, perturb_xy, perturb_yaw, vary_terrain_seed and each
+    seed must be within the CLI's limits, and duration a whole number of
+    control periods (adc.period): else ValueError naming the field.
     """
     config = config or EpisodeConfig()
-    seeds = [int(s) for s in seeds]
+    seeds = _check(config, seeds)
     nsim = len(seeds)
     if nsim < 1:
         raise ValueError("seeds must hold at least one seed")
@@ -217,6 +230,7 @@ def run(
             f"timestep {dt!r} s"
         )
     period = nstep * dt
+    check_ticks(config.duration, period, "EpisodeConfig.")
     nticks = round(config.duration / period)
 
     qpos, ctrl = batch.bind("qpos"), batch.bind("ctrl")

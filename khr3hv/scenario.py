@@ -19,6 +19,7 @@ import argparse
 import dataclasses
 import json
 import math
+import numbers
 import os
 import shutil
 import signal
@@ -29,12 +30,15 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-RUN_FIELDS = {
-    "duration": (float, "in (0, 3600] s"),
-    "seed": (int, "an integer >= 0"),
-    "perturb_xy": (float, "in [0, 0.05] m"),
-    "perturb_yaw": (float, "in [0, 0.5] rad"),
-    "vary_terrain_seed": (bool, "true or false"),
+# The [run] fields and their limits: (type, low, high, low included, unit).
+# The one definition: episode.run checks its config and seeds against it too.
+# perturb_yaw goes to pi, as khr3hv.sweep and khr3hv.envs allow.
+RUN_FIELDS: dict[str, tuple] = {
+    "duration": (float, 0.0, 3600.0, False, "s"),
+    "seed": (int, 0, None, True, ""),
+    "perturb_xy": (float, 0.0, 0.05, True, "m"),
+    "perturb_yaw": (float, 0.0, math.pi, True, "rad"),
+    "vary_terrain_seed": (bool, None, None, None, ""),
 }
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 SECTIONS = ("name", "terrain", "sensor", "controller", "adc", "run")
@@ -60,26 +64,52 @@ class Scenario:
     resolved: dict
 
 
-def _check_run(key: str, value: Any, where: str) -> Any:
-    kind, allowed = RUN_FIELDS[key]
-    bad = ScenarioError(f"{where}{key} = {value!r}: must be {allowed}")
+def allowed(key: str) -> str:
+    """RUN_FIELDS[key] in words, e.g. "in (0, 3600] s"."""
+    kind, lo, hi, closed, unit = RUN_FIELDS[key]
+    if kind is bool:
+        return "true or false"
+    if kind is int:
+        return f"an integer >= {lo}"
+    top = "pi" if hi == math.pi else f"{hi:g}"
+    return f"in {'[' if closed else '('}{lo:g}, {top}] {unit}"
+
+
+def check_run(key: str, value: Any, where: str = "", name: str | None = None):
+    """value as run field `key` (an int, float or bool), or a ScenarioError
+    naming it (`where` + name, default the key) and its allowed values."""
+    kind, lo, hi, closed, _ = RUN_FIELDS[key]
+    bad = ScenarioError(f"{where}{name or key} = {value!r}: must be {allowed(key)}")
     if kind is bool:
         if not isinstance(value, bool):
             raise bad
         return value
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise bad
+    out = ScenarioError(
+        f"{where}{name or key} = {value!r} is out of range: must be {allowed(key)}"
+    )
     if kind is int:
-        if not isinstance(value, int) or value < 0:
+        if not isinstance(value, numbers.Integral):
             raise bad
+        if value < lo:
+            raise out
         return int(value)
     v = float(value)
-    lim = {"duration": (0, 3600), "perturb_xy": (0, 0.05), "perturb_yaw": (0, 0.5)}
-    lo, hi = lim[key]
-    ok = math.isfinite(v) and (lo < v <= hi if key == "duration" else lo <= v <= hi)
-    if not ok:
-        raise bad
+    if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
+        raise out
     return v
+
+
+def check_ticks(duration: float, period: float, where: str = "") -> None:
+    """An episode steps whole control periods: any other duration would be
+    simulated rounded, so it is an error."""
+    n = round(duration / period)
+    if n < 1 or abs(n * period - duration) > 1e-9:
+        raise ScenarioError(
+            f"{where}duration = {duration!r}: must be a whole number of control "
+            f"periods (adc period {period:g} s), e.g. {max(n, 1) * period:g}"
+        )
 
 
 def _table(d: Any, section: str, where: str) -> dict:
@@ -249,10 +279,13 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     _unknown(rd, RUN_FIELDS, "run", where)
     run = {"duration": DEFAULTS["duration"], "seed": DEFAULTS["seed"]}
     for k, v in rd.items():
-        run[k] = _check_run(k, v, f"{where}[run] ")
+        run[k] = check_run(k, v, f"{where}[run] ")
     for k in ("duration", "seed"):
         if k in opts:
-            run[k] = _check_run(k, opts[k], "--")
+            run[k] = check_run(k, opts[k], "--")
+    check_ticks(
+        run["duration"], adc.period, "--" if "duration" in opts else f"{where}[run] "
+    )
     seed = run.pop("seed")
 
     try:

@@ -421,6 +421,12 @@ def _episode_config(base: dict, point: dict):
         raise SpecError(
             f"duration{where} = {dur!r} is out of range: must be in (0, 3600] s"
         )
+    from khr3hv.scenario import check_ticks
+
+    try:  # episode.run refuses it, so refuse it here, before any chunk runs
+        check_ticks(float(dur), adc.period)
+    except ValueError as e:
+        raise SpecError(f"{e}{where}") from None
     pads = top.get("pads", "single")
     if pads not in ("single", "quad"):
         raise SpecError(f"pads{where} = {pads!r}: allowed: ['single', 'quad']")

@@ -193,6 +193,15 @@ def test_bad_option_exit_code(tmp_path, capsys):
     assert rc == 2 and "does not exist" in capsys.readouterr().err
 
 
+def test_duration_not_whole_ticks_refused(tmp_path, capsys):
+    # 0.015 s used to simulate 0.02 s and report 0.015
+    argv = ["run", "--duration", "0.015", "--no-rerun", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--duration = 0.015: must be a whole number of control periods" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_crash_leaves_nothing(tmp_path, monkeypatch):
     from khr3hv import episode
 

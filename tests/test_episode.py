@@ -67,9 +67,9 @@ def test_terrain_seed_follows_episode_seed():
 
 
 def test_fall_detected():
-    # an absurd step length topples the robot
+    # a 120 mm step (more than the 108 mm sole can bridge) topples the robot
     cfg = episode.EpisodeConfig(
-        duration=4.0, controller="open-loop", controller_config={"step_length": 0.09}
+        duration=4.0, controller="open-loop", controller_config={"step_length": 0.12}
     )
     r = episode.run(cfg, seeds=[0])
     assert r.metrics["fell"][0] and 0 < r.metrics["fall_time_s"][0] < 4.0
@@ -79,6 +79,77 @@ def test_bad_period():
     cfg = episode.EpisodeConfig(adc=ADCConfig(period=0.0105), duration=0.1)
     with pytest.raises(ValueError, match="multiple of the timestep"):
         episode.run(cfg)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("duration", -1),
+        ("duration", 0.0),
+        ("duration", 3601.0),
+        ("duration", math.nan),
+        ("duration", math.inf),
+        ("duration", True),
+        ("duration", "3"),
+        ("perturb_xy", 10),
+        ("perturb_xy", -0.001),
+        ("perturb_xy", math.nan),
+        ("perturb_yaw", 4.0),
+        ("perturb_yaw", -0.1),
+        ("vary_terrain_seed", "no"),
+        ("vary_terrain_seed", 1),
+        ("vary_terrain_seed", None),
+    ],
+)
+def test_bad_config_field_is_named(field, value):
+    from khr3hv.scenario import allowed
+
+    cfg = episode.EpisodeConfig(**{"duration": 0.05, field: value})
+    ticks = []
+    with pytest.raises(ValueError) as e:
+        episode.run(cfg, on_tick=ticks.append)
+    msg = str(e.value)
+    assert msg.startswith(f"EpisodeConfig.{field} = {value!r}"), msg
+    # the CLI's own limits (khr3hv.scenario), not a copy
+    assert msg.endswith(f"must be {allowed(field)}"), msg
+    assert ticks == []  # nothing simulated
+
+
+@pytest.mark.parametrize("seed", [1.7, 2.0, -1, True, "1", None, np.float64(3)])
+def test_bad_seed_is_named(seed):
+    with pytest.raises(ValueError) as e:
+        episode.run(episode.EpisodeConfig(duration=0.05), seeds=[0, seed])
+    assert str(e.value).startswith(f"seeds[1] = {seed!r}"), str(e.value)
+    assert "an integer >= 0" in str(e.value)
+
+
+def test_numpy_integer_seeds_and_wide_yaw_accepted():
+    # perturb_yaw up to pi, as khr3hv.sweep and khr3hv.envs pass it
+    cfg = episode.EpisodeConfig(duration=0.02, perturb_yaw=1.0)
+    r = episode.run(cfg, seeds=np.arange(2))
+    assert r.seeds == [0, 1] and all(type(s) is int for s in r.seeds)
+
+
+@pytest.mark.parametrize(
+    "duration, period", [(0.015, 0.01), (0.005, 0.01), (0.05, 0.02), (1.0001, 0.01)]
+)
+def test_duration_must_be_whole_control_periods(duration, period):
+    cfg = episode.EpisodeConfig(duration=duration, adc=ADCConfig(period=period))
+    ticks = []
+    with pytest.raises(ValueError, match="whole number of control periods") as e:
+        episode.run(cfg, on_tick=ticks.append)
+    assert str(e.value).startswith(f"EpisodeConfig.duration = {duration!r}")
+    assert ticks == []
+
+
+def test_duration_simulated_is_the_one_asked():
+    # float noise in duration / period is not an error: 0.3 s is 30 ticks
+    r = episode.run(episode.EpisodeConfig(duration=0.1 + 0.2), trace=True)
+    assert len(r.trace["time"]) == 30
+    r = episode.run(
+        episode.EpisodeConfig(duration=0.06, adc=ADCConfig(period=0.02)), trace=True
+    )
+    np.testing.assert_allclose(r.trace["time"], [0, 0.02, 0.04])
 
 
 def _feed(force_v_z):

@@ -130,6 +130,8 @@ def test_hash_ignores_formatting_not_values():
         ("[grid]\nsensor.pi = [-1.0]", "pi"),
         ("[grid]\nadc.noise = [-1.0]", "noise"),
         ("[grid]\nduration = [0.0]", "duration"),
+        ("[grid]\nduration = [0.015]", "whole number of control periods"),
+        ("[random]\nn = 2\nduration = {min = 0.5, max = 0.9}", "control periods"),
         ("[base.controller]\nname = 'nope'", "controller.name"),
         ("[base.controller]\nv_rf = 0.7", "v_rf"),
         ("[random]\nn = 2\ncontroller.v_ref = {min = 0.9, max = 0.6}", "v_ref"),
