@@ -28,6 +28,8 @@ NJOINT = len(JOINT_NAMES)  # 17 servos
 ROOT_JOINT = "root"
 TORSO_BODY = "torso"
 FOOT_BODIES = {s: f"{s}_foot" for s in SIDES}
+# sole and pad: a child of the foot (a compliant ground springs it)
+SOLE_BODIES = {s: f"{s}_sole" for s in SIDES}
 SOLE_CENTER_SITES = {s: f"{s}_sole_center" for s in SIDES}
 IMU_SITE = "imu"
 
@@ -79,7 +81,7 @@ MASS = 1.371
 # Keyframes of khr3hv.xml. "stable" is the paper's stable position.
 KEYFRAMES = ("zero", "stable", "lean_left", "lean_right")
 STABLE_BEND = 0.25  # hip pitch -b, knee 2b, ankle pitch -b [rad]
-LEAN_ROLL = 0.174  # hip roll -r, ankle roll +r [rad]: CoM over one sole centre
+LEAN_ROLL = 0.14  # hip roll -r, ankle roll +r [rad]: CoM 14 mm inside one sole
 
 
 def _pose(bend: float, roll: float) -> dict[str, float]:
@@ -103,12 +105,17 @@ POSES: dict[str, dict[str, float]] = {
 STABLE_CTRL = POSES["stable"]
 
 # Heights [m] on a flat floor at z = 0, settled (the keyframes' qpos).
-STANDING_HEIGHT = 0.28936  # torso origin in "stable"
-ZERO_POSE_HEIGHT = 0.29346  # torso origin in "zero", legs straight
-ROBOT_HEIGHT = 0.403  # top of the head in "zero" (REFERENCE: about 0.40 m)
+STANDING_HEIGHT = 0.29174  # torso origin in "stable"
+ZERO_POSE_HEIGHT = 0.29584  # torso origin in "zero", legs straight
+ROBOT_HEIGHT = 0.405  # top of the head in "zero" (REFERENCE: about 0.40 m)
 
 # Feet: one sensor pad under each sole, or four (toe/heel x inner/outer).
-FOOT_SIZE = (0.050, 0.040)  # sole length x width [m]
+FOOT_SIZE = (0.108, 0.072)  # sole length x width [m]
+SOLE_THICKNESS = 0.0165  # [m] with the pad
+SOLE_BELOW_ROLL = 0.0265  # [m] pad bottom below the ankle roll axis
+SOLE_OUTBOARD = 0.026  # [m] sole centre outboard of the ankle roll axis
+LEG_PITCH_Y = 0.0283  # [m] pitch chain (thigh, shank) from the mid-plane
+ANKLE_ROLL_Y = 0.0168  # [m] ankle roll axis from the mid-plane
 PAD_THICKNESS = 0.001  # [m]
 QUAD_PAD_SIZE = (0.014, 0.014)  # [m]: an A201 is 14 mm wide
 PAD_LAYOUTS = ("single", "quad")

@@ -7,6 +7,7 @@ chosen FlexiForce parameters, with one pad per foot or four.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 import mujoco
@@ -21,9 +22,9 @@ FLOOR_GEOM = "floor"
 
 
 class Terrain(Protocol):
-    def add_to(self, spec: mujoco.MjSpec) -> None:
+    def add_to(self, spec: mujoco.MjSpec, feet: Sequence[str] = ()) -> None:
         """Add the ground (geoms, height fields, contact parameters) to
-        spec.worldbody."""
+        spec.worldbody; a compliant ground springs the `feet` bodies."""
 
 
 def _params(sensor: str | SensorParams) -> SensorParams:
@@ -49,7 +50,7 @@ def _quad_pads(spec: mujoco.MjSpec, side: str, params: SensorParams) -> None:
     name = f"{side}_foot_pad"
     pad_geom, pad_site = spec.geom(name), spec.site(name)
     centre, half = list(pad_geom.pos), pad_geom.size
-    foot = spec.body(robot.FOOT_BODIES[side])
+    foot = spec.body(robot.SOLE_BODIES[side])
     # deleting the sensor also deletes its plugin instance
     spec.delete(spec.sensor(f"{side}_foot_pressure"))
     if any(p.name == f"{side}_foot_pressure_plugin" for p in spec.plugins):
@@ -109,7 +110,7 @@ def build_spec(
             _quad_pads(spec, side, params)
     if terrain is not None:
         spec.delete(spec.geom(FLOOR_GEOM))
-        terrain.add_to(spec)
+        terrain.add_to(spec, feet=list(robot.SOLE_BODIES.values()))
     return spec
 
 

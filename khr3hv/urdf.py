@@ -88,11 +88,22 @@ def robot_urdf(model: mujoco.MjModel | None = None) -> yourdfpy.URDF:
         if b == 1:
             continue  # the root: its free joint is the floating base
         j = model.body_jntadr[b]
+        if model.body_jntnum[b] == 0:
+            joints.append(
+                yourdfpy.Joint(
+                    name=f"{body.name}_fixed",
+                    type="fixed",
+                    parent=model.body(model.body_parentid[b]).name,
+                    child=body.name,
+                    origin=_origin(model.body_pos[b], model.body_quat[b]),
+                )
+            )
+            continue
         if (
             model.body_jntnum[b] != 1
             or model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE
         ):
-            raise ValueError(f"body {body.name!r} needs exactly one hinge joint")
+            raise ValueError(f"body {body.name!r} needs one hinge joint or none")
         act = mujoco.mj_name2id(
             model, mujoco.mjtObj.mjOBJ_ACTUATOR, model.joint(j).name
         )

@@ -3,16 +3,19 @@
 Compliance is a real spring. MuJoCo's soft contact gives, at rest, a contact
 force f = solref_stiffness * r / ((1 - d) * w) with w the contacting body's
 inverse weight (body_invweight0): the ground alone cannot make that N/m (see
-docs/terrains.md). So a compliant ground is split at y = 0 into two plates,
-one under each foot track, each on a vertical slide joint with stiffness k_g
-and damping b: a body resting on one plate sinks m g / k_g, whatever its
-footprint (the paper's Fig. 2b: ground mass m_g on spring k_g).
+docs/terrains.md). So a compliant ground's spring travels with what stands on
+it: each foot's sole (a body of its own, named by the scene builder) gets a
+slide joint along its normal with stiffness k_g, damping b and the ground
+mass m_g as the joint's inertia; the ground geometry itself is rigid. A foot
+sinks m g / k_g wherever it stands, and each foot has its own k_g (the
+paper's Fig. 2b: ground mass m_g on spring k_g, under each foot).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -34,7 +37,9 @@ GROUND_PRIORITY = 1
 # implicitly, the spring explicitly: keep omega * dt <= 1/sqrt(2)).
 DESIGN_TIMESTEP = 1e-3
 MIN_PLATE_MASS = 0.1
-PLATE_GAP = 1e-3  # [m] between the two plates, at y = 0
+# body mass of a sprung sole: its inertia along the spring is m_g (armature),
+# so this only keeps the body valid; 10 mg neither weighs nor drags
+SOLE_BODY_MASS = 1e-5
 PLATE_THICKNESS = 0.02  # [m] of flat ground boxes below z = 0
 PREFIX = "terrain_"
 
@@ -57,9 +62,10 @@ def _check_pair(cls: str, name: str, value: Any, positive: bool = True) -> tuple
 class Terrain:
     """Fields common to all terrains (SI units).
 
-    stiffness: k_g [N/m] under one foot (one plate); None for a rigid ground.
-    damping: b [N s/m] of each plate.
-    plate_mass: m_g [kg] of each plate; None sizes it for a 1 ms step.
+    stiffness: k_g [N/m] under one foot; None for a rigid ground.
+    damping: b [N s/m] under one foot.
+    plate_mass: m_g [kg], the ground mass that moves with one foot's
+      footprint; None sizes it for a 1 ms step.
     friction: (sliding, torsional [m], rolling [m]) coefficients.
     extent: (x, y) size [m] of the ground; center: its (x, y) centre [m].
     seed: random seed for generated geometry.
@@ -146,9 +152,17 @@ class Terrain:
             out["effective_plate_mass"] = self.effective_plate_mass
         return out
 
-    def add_to(self, spec: mujoco.MjSpec) -> None:
-        """Add the ground (geoms, plates, height fields) to spec.worldbody."""
-        _Builder(self, spec).build()
+    def add_to(self, spec: mujoco.MjSpec, feet: Sequence[str] = ()) -> None:
+        """Add the ground (geoms, height fields) to spec.worldbody. A
+        compliant ground also springs each body named in `feet` (a jointless
+        body holding the geoms that stand on the ground) on its own z axis."""
+        feet = list(feet)
+        if self.compliant and not feet:
+            raise ValueError(
+                f"{type(self).__name__}: a compliant ground needs the bodies that "
+                "stand on it (feet=[...])"
+            )
+        _Builder(self, spec).build(feet if self.compliant else [])
 
     # -- geometry, in world coordinates; subclasses override ----------------
 
@@ -457,7 +471,8 @@ class HeightMap(Terrain):
 
 
 class _Builder:
-    """Adds a terrain to a spec: world geoms, or two sprung plates."""
+    """Adds a terrain to a spec: rigid world geoms and, for a compliant
+    ground, the spring under each foot."""
 
     def __init__(self, terrain: Terrain, spec: mujoco.MjSpec):
         self.t = terrain
@@ -465,87 +480,66 @@ class _Builder:
         fr = terrain.friction
         self.condim = 6 if fr[2] > 0 else 4 if fr[1] > 0 else 3
 
-    def build(self) -> None:
+    def build(self, feet: list[str]) -> None:
         t = self.t
-        if not t.compliant:
-            parents = [(self.spec.worldbody, None)]
-        else:
-            parents = []
-            for side, sign in (("l", 1.0), ("r", -1.0)):
-                body = self.spec.worldbody.add_body(name=f"{PREFIX}plate_{side}")
-                m = t.effective_plate_mass
-                body.explicitinertial = True
-                body.mass = m
-                body.inertia = [m * 1e-2] * 3
-                body.gravcomp = 1.0  # rest at z = 0 when unloaded
-                j = body.add_joint(
-                    name=f"{PREFIX}plate_{side}_z",
-                    type=mujoco.mjtJoint.mjJNT_SLIDE,
-                    axis=[0, 0, 1],
-                )
-                j.stiffness = [t.stiffness, 0, 0]
-                j.damping = [t.damping, 0, 0]
-                parents.append((body, sign))
-        for body, sign in parents:
-            tag = "" if sign is None else ("_l" if sign > 0 else "_r")
-            for i, (c, h, pitch) in enumerate(t._boxes()):
-                clipped = self._clip(c, h, sign)
-                if clipped is None:
-                    continue
-                c2, h2 = clipped
-                quat = [math.cos(pitch / 2), 0, -math.sin(pitch / 2), 0]
-                self._geom(
-                    body,
-                    f"{PREFIX}box{i}{tag}",
-                    mujoco.mjtGeom.mjGEOM_BOX,
-                    pos=c2,
-                    size=h2,
-                    quat=quat,
-                )
-            hf = t._heights()
-            if hf is not None:
-                self._hfield(body, tag, sign, *hf)
+        body = self.spec.worldbody
+        for i, (c, h, pitch) in enumerate(t._boxes()):
+            quat = [math.cos(pitch / 2), 0, -math.sin(pitch / 2), 0]
+            self._geom(
+                body,
+                f"{PREFIX}box{i}",
+                mujoco.mjtGeom.mjGEOM_BOX,
+                pos=c,
+                size=h,
+                quat=quat,
+            )
+        hf = t._heights()
+        if hf is not None:
+            self._hfield(body, *hf)
+        if feet:
+            self._spring(feet)
 
-    def _clip(self, c, h, sign):
-        """The part of a box on one side of y = 0 (minus half the gap)."""
-        if sign is None:
-            return c, h
-        lo, hi = c[1] - h[1], c[1] + h[1]
-        if sign > 0:
-            lo = max(lo, PLATE_GAP / 2)
-        else:
-            hi = min(hi, -PLATE_GAP / 2)
-        if hi - lo <= 1e-6:
-            return None
-        c2, h2 = c.copy(), h.copy()
-        c2[1], h2[1] = (lo + hi) / 2, (hi - lo) / 2
-        return c2, h2
+    def _spring(self, feet: list[str]) -> None:
+        t = self.t
+        joints = []
+        for name in feet:
+            foot = self.spec.body(name)
+            if foot is None:
+                raise ValueError(f"feet: no body {name!r} in the model")
+            if len(foot.joints):
+                raise ValueError(f"feet: body {name!r} already has a joint")
+            foot.explicitinertial = True
+            foot.mass = SOLE_BODY_MASS
+            foot.ipos = [0, 0, 0]
+            foot.inertia = [SOLE_BODY_MASS * 1e-4] * 3
+            j = foot.add_joint(
+                name=f"{PREFIX}{name}_z",
+                type=mujoco.mjtJoint.mjJNT_SLIDE,
+                axis=[0, 0, 1],
+            )
+            j.stiffness = [t.stiffness, 0, 0]
+            j.damping = [t.damping, 0, 0]
+            j.armature = t.effective_plate_mass
+            joints.append(j.name)
+        _pad_keyframes(self.spec, set(joints))
 
-    def _hfield(self, body, tag, sign, heights, zrange):
+    def _hfield(self, body, heights, zrange):
         del zrange  # validated in the config; the data's own span is used
         t = self.t
         ny, nx = heights.shape
-        y = t.center[1] + np.linspace(-0.5, 0.5, ny) * t.extent[1]
-        rows = np.ones(ny, bool)
-        if sign is not None:
-            rows = y * sign >= PLATE_GAP / 2
-            if rows.sum() < 2:
-                return
-        hy = heights[rows]
-        yy = y[rows]
-        name = f"{PREFIX}hfield{tag}"
+        name = f"{PREFIX}hfield"
         # MuJoCo normalises elevation data to [0, 1]: span it exactly
-        lo, hi = float(hy.min()), float(hy.max())
+        lo, hi = float(heights.min()), float(heights.max())
         span = max(hi - lo, 1e-9)
-        data = (hy - lo) / span
+        data = (heights - lo) / span
         self.spec.add_hfield(
             name=name,
-            nrow=hy.shape[0],
+            nrow=ny,
             ncol=nx,
-            size=[t.extent[0] / 2, (yy[-1] - yy[0]) / 2, span, PLATE_THICKNESS],
+            size=[t.extent[0] / 2, t.extent[1] / 2, span, PLATE_THICKNESS],
             userdata=data.ravel().astype(np.float32).tolist(),
         )
-        pos = [t.center[0], (yy[0] + yy[-1]) / 2, lo]
+        pos = [t.center[0], t.center[1], lo]
         g = self._geom(
             body, name, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=name
         )
@@ -564,6 +558,39 @@ class _Builder:
         g.density = 0.0
         g.rgba = [0.55, 0.5, 0.42, 1]
         return g
+
+
+_NQ = {
+    mujoco.mjtJoint.mjJNT_FREE: 7,
+    mujoco.mjtJoint.mjJNT_BALL: 4,
+    mujoco.mjtJoint.mjJNT_SLIDE: 1,
+    mujoco.mjtJoint.mjJNT_HINGE: 1,
+}
+
+
+def _pad_keyframes(spec: mujoco.MjSpec, new: set[str]) -> None:
+    """Insert a 0 (spring at rest) into every keyframe's qpos where the new
+    joints sit in the model's depth-first joint order."""
+    where: list[int] = []
+    adr = 0
+
+    def walk(body):
+        nonlocal adr
+        for j in body.joints:
+            if j.name in new:
+                where.append(adr)
+            else:
+                adr += _NQ[j.type]
+        for child in body.bodies:
+            walk(child)
+
+    walk(spec.worldbody)
+    for key in spec.keys:
+        q = list(key.qpos)
+        if len(q) == adr:  # a keyframe sized for the model without springs
+            for i in reversed(where):
+                q.insert(i, 0.0)
+            key.qpos = q
 
 
 KINDS: dict[str, type[Terrain]] = {

@@ -44,3 +44,44 @@ def test_table2_walks(terrain):
     d = m["mean_transit_delay_s"]
     assert np.isfinite(d).sum() >= 4, d
     assert (d[np.isfinite(d)] >= 0).all(), d
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "terrain", [p if isinstance(p, str) else p.values[0] for p in PRESETS]
+)
+def test_feet_never_touch(terrain):
+    """20 s of table2 walking: the two feet (sole and pad geoms) stay apart,
+    in double support and while one swings past the other."""
+    import mujoco
+
+    from khr3hv import robot
+
+    closest = []
+    scratch = {}
+
+    def check(tick):
+        b = tick.batch
+        for i in np.flatnonzero(tick.alive):
+            m = b.get_model(i)
+            if "d" not in scratch or scratch["m"] is not m:
+                scratch.update(m=m, d=mujoco.MjData(m))
+                geoms = [
+                    [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body(b_).id]
+                    for b_ in robot.SOLE_BODIES.values()
+                ]
+                scratch["pairs"] = [(a, c) for a in geoms[0] for c in geoms[1]]
+            d = b.get_data(i, scratch["d"])
+            mujoco.mj_kinematics(m, d)
+            fromto = np.zeros(6)
+            closest.append(
+                min(
+                    mujoco.mj_geomDistance(m, d, a, c, 0.05, fromto)
+                    for a, c in scratch["pairs"]
+                )
+            )
+
+    cfg = episode.EpisodeConfig(terrain=terrain, controller="table2", duration=20.0)
+    r = episode.run(cfg, seeds=range(2), nthread=2, on_tick=check)
+    assert not r.metrics["fell"].any()
+    assert min(closest) > 0.003, min(closest)  # mm of clearance at the closest

@@ -115,7 +115,7 @@ def test_recording_holds_scene_and_series(run_dir):
     for n in (
         "/world/torso:Transform3D:translation",
         "/world/left_foot:Transform3D:quaternion",
-        "/world/terrain_plate_l:Transform3D:translation",
+        "/world/left_sole:Transform3D:translation",
         "/world/pad_force:Arrows3D:vectors",
         "/world/contacts:Arrows3D:vectors",
         "/controller/events:TextLog:text",
@@ -129,19 +129,19 @@ def test_recording_holds_scene_and_series(run_dir):
 
 
 def test_round_trip_of_a_fall(tmp_path):
-    """A fast open-loop weight shift topples the robot: fall time, steps and
-    distance at the fall come back from the recording too."""
+    """Lifting a foot with almost no weight shift topples the robot: fall
+    time, steps and distance at the fall come back from the recording too."""
     from khr3hv.inspect_cmd import summarize
 
     toml = tmp_path / "fall.toml"
     toml.write_text(
-        '[controller]\nname = "open-loop"\nshift_roll = 0.166\nshift_time = 0.2\n'
-        "[run]\nduration = 2.0\n"
+        '[controller]\nname = "open-loop"\nshift_roll = 0.01\nlift_height = 0.04\n'
+        "[run]\nduration = 3.0\n"
     )
     out = tmp_path / "run"
     assert main(["run", str(toml), "--quiet", "--no-plots", "--out", str(out)]) == 0
     ref = json.loads((out / "summary.json").read_text())
-    assert ref["fell"] is True and 0 < ref["fall_time_s"] < 2.0
+    assert ref["fell"] is True and 0 < ref["fall_time_s"] < 3.0
     s, _, _ = summarize(out / "recording.rrd")
     for k in KEYS:
         assert s[k] == ref[k], k

@@ -176,3 +176,57 @@ def test_speed_limit_step_command():
     # the limit is what stops the joints: every long-range joint gets close to it
     long_range = [n for n in robot.JOINT_NAMES if np.ptp(m.joint(n).range) > 1.5]
     assert min(top[n] for n in long_range) > 0.95 * robot.MAX_SPEED, top
+
+
+def test_sole_geometry_matches_public_sources():
+    """Sole outline, thickness, offset from the ankle roll axis and the gap
+    between the feet against the two public sources (model README table):
+    Webots' PROTO (halved) 108 x 71 x 16.5 mm, 62 mm outboard and 9 mm
+    inboard of the roll axis, gap 8-16 mm; CAD renders 77 mm wide, 66/11 mm,
+    gap 11 mm, 16 mm thick."""
+    m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    d = mujoco.MjData(m)
+    robot.reset(m, d, "stable")
+    gap = []
+    for side, sign in (("left", 1), ("right", -1)):
+        sole, pad = m.geom(f"{side}_sole"), m.geom(f"{side}_foot_pad")
+        np.testing.assert_allclose(2 * pad.size[:2], robot.FOOT_SIZE, atol=1e-9)
+        length, width = 2 * sole.size[:2]
+        assert 0.105 <= length <= 0.110 and 0.071 <= width <= 0.077
+        thick = 2 * sole.size[2] + 2 * pad.size[2]
+        assert 0.016 <= thick <= 0.0165
+        assert thick == pytest.approx(robot.SOLE_THICKNESS)
+        # in the ankle roll frame: the sole's reach either side of the axis
+        roll = m.body(robot.FOOT_BODIES[side]).id
+        rot = d.xmat[roll].reshape(3, 3)
+        local = rot.T @ (d.geom_xpos[pad.id] - d.xpos[roll])
+        outboard = sign * local[1] + width / 2
+        inboard = width / 2 - sign * local[1]
+        assert 0.062 - 1e-6 <= outboard <= 0.066 and 0.009 - 1e-6 <= inboard <= 0.011
+        assert abs(local[0]) < 1e-3  # centred fore-aft under the roll axis
+        assert -local[2] + pad.size[2] == pytest.approx(robot.SOLE_BELOW_ROLL, abs=1e-6)
+        # roll-to-pitch fore-aft offsets under 1 mm; pitch chain and roll axes
+        thigh = d.xpos[m.body(f"{side}_thigh").id] - d.xpos[m.body(robot.TORSO_BODY).id]
+        assert sign * thigh[1] == pytest.approx(robot.LEG_PITCH_Y, abs=2e-4)
+        for child in (f"{side}_thigh", robot.FOOT_BODIES[side]):
+            assert abs(m.body(child).pos[0]) < 1e-3
+        chain = ("hip", "thigh", "shank", "ankle", "foot")
+        roll_y = sum(m.body(f"{side}_{b}").pos[1] for b in chain)
+        assert sign * roll_y == pytest.approx(robot.ANKLE_ROLL_Y, abs=2e-4)
+        gap.append(sign * d.geom_xpos[pad.id][1] - width / 2)
+    inner_gap = sum(gap)
+    assert 0.008 <= inner_gap <= 0.016, inner_gap
+
+
+def test_foot_mass_and_inertia_match_the_sole():
+    """0.042 kg foot (17-DOF source) with the inertia of its bracket and a
+    plate the sole's size: its centre of mass lies over the sole, outboard."""
+    m = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+    for side, sign in (("left", 1), ("right", -1)):
+        foot = m.body(robot.FOOT_BODIES[side])
+        assert foot.mass[0] == pytest.approx(0.042)
+        assert 0 < sign * foot.ipos[1] < robot.SOLE_OUTBOARD
+        # a 30 g plate of 108 x 71 mm alone gives Izz = 4.2e-5 kg m^2
+        ixx, iyy, izz = foot.inertia
+        assert izz > iyy > ixx > 0 and izz >= 0.03 / 12 * (0.108**2 + 0.071**2)
+        assert m.body(robot.SOLE_BODIES[side]).mass[0] == 0  # rigid: part of the foot

@@ -48,8 +48,8 @@ def test_geoms_by_body_robot():
     assert torso in g
     kinds = {type(a) for items in g.values() for _, a in items}
     assert rr.Boxes3D in kinds  # the visual geoms are boxes
-    # compliant ground: the two plates are bodies with boxes
-    assert m.body("terrain_plate_l").id in g
+    # the soles (sprung on compliant ground) are bodies with boxes
+    assert m.body("left_sole").id in g
     nvis = sum(
         1 for i in range(m.ngeom) if m.geom_group[i] != 3 and m.geom_rgba[i][3] > 0
     )
@@ -66,7 +66,7 @@ def test_geoms_by_body_robot():
 
 def test_hfield_mesh():
     m = scene.build_model(terrain=terrains.get("non-smooth-soft"))
-    assert m.nhfield == 2
+    assert m.nhfield == 1
     v, tri = recording._hfield_mesh(m, 0)
     nrow, ncol = int(m.hfield_nrow[0]), int(m.hfield_ncol[0])
     assert v.shape == (nrow * ncol, 3)

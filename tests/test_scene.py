@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import khr3hv  # noqa: F401  (registers the sensor plugin)
-from khr3hv import robot, scene
+from khr3hv import robot, scene, terrains
 from khr3hv.sensor import NOUT, SensorParams, steady_state
 
 
@@ -15,7 +15,8 @@ class TileTerrain:
     def __init__(self, top: float = 0.0):
         self.top = top
 
-    def add_to(self, spec: mujoco.MjSpec) -> None:
+    def add_to(self, spec: mujoco.MjSpec, feet=()) -> None:
+        assert set(feet) == set(robot.SOLE_BODIES.values())  # a rigid tile ignores them
         spec.worldbody.add_geom(
             name="tile",
             type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -148,3 +149,24 @@ def test_runs_in_batch():
     mujoco.mj_step(m, d, nstep=500)
     np.testing.assert_allclose(sim.bind("qpos"), np.tile(d.qpos, (2, 1)), atol=1e-12)
     np.testing.assert_allclose(sensordata[1], d.sensordata, rtol=1e-9)
+
+
+def test_each_foot_has_its_own_ground_spring():
+    """Standing 2 s on smooth-soft: each foot's spring is compressed by its
+    own load / k_g, and the pad reading is steady (< 1 % between 10 ms
+    control samples once settled): no edge or split under the feet."""
+    t = terrains.get("smooth-soft")
+    m = scene.build_model(terrain=t)
+    d = mujoco.MjData(m)
+    robot.reset(m, d, "stable")
+    names = robot.sensor_names()
+    samples = []
+    for _ in range(200):
+        mujoco.mj_step(m, d, nstep=10)
+        samples.append([d.sensor(n).data[0] for n in names])
+    f = np.array(samples)
+    assert np.all(np.abs(np.diff(f[20:], axis=0)) < 0.01 * f[21:])
+    for side, load in zip(robot.SIDES, f[-1], strict=True):
+        q = d.joint(f"terrain_{robot.SOLE_BODIES[side]}_z").qpos[0]
+        assert q == pytest.approx(load / t.stiffness, rel=0.02)
+    assert f[-1].sum() == pytest.approx(mujoco.mj_getTotalmass(m) * 9.81, rel=0.01)

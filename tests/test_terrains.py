@@ -12,13 +12,20 @@ G = 9.81
 
 
 def block_scene(terrain, mass=1.4, half=(0.025, 0.02, 0.01), xy=(0.1, 0.045)):
+    """A free block whose box sits in a jointless child body (its sole), as
+    the robot's feet: a compliant ground springs that body."""
     spec = mujoco.MjSpec()
     spec.option.timestep = 1e-3
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    terrain.add_to(spec)
     body = spec.worldbody.add_body(name="block", pos=[*xy, half[2] + 1e-4])
     body.add_freejoint()
-    body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), mass=mass)
+    body.explicitinertial = True
+    body.mass = mass
+    body.ipos = [0, 0, 0]
+    body.inertia = [mass * 1e-4] * 3
+    sole = body.add_body(name="block_sole")
+    sole.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half), density=0)
+    terrain.add_to(spec, feet=["block_sole"] if terrain.compliant else [])
     return spec.compile()
 
 
@@ -123,7 +130,7 @@ def test_rough_height_field_in_model_matches_grid():
     i, j = len(y) // 2 + 10, len(x) // 3
     geomid = np.zeros(1, np.int32)
     top = np.array([x[j], y[i], 0.5])
-    block = m.body("block").id
+    block = m.body("block_sole").id
     dist = mujoco.mj_ray(m, d, top, np.array([0, 0, -1.0]), None, 1, block, geomid)
     assert 0.5 - dist == pytest.approx(h[i, j], abs=1e-5)
 
@@ -309,3 +316,15 @@ def test_batch_matches_single_simulations(configs):
     batch.step(nstep=n)
     for i, t in enumerate(configs):
         np.testing.assert_allclose(batch.qpos[i], run_single(build(t), n), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["smooth-soft", "smooth-hard"])
+@pytest.mark.parametrize("y", [-0.06, -0.03, 0.0, 0.03, 0.06])
+def test_foot_sinks_the_same_across_the_corridor(name, y):
+    """A foot-sized footprint (the robot's 108 x 72 mm sole, 0.7 kg: half
+    the robot) sinks m g / k_g wherever it stands, y = 0 included."""
+    t = T.preset(name)
+    mass, half = 0.7, (0.054, 0.036, 0.008)
+    data = rest(block_scene(t, mass, half, xy=(0.1, y)))
+    sink = half[2] - data.body("block").xpos[2]
+    assert sink == pytest.approx(mass * G / t.stiffness, rel=0.10)

@@ -107,7 +107,7 @@
         <inertial pos="0 0.01 0" mass="0.015" diaginertia="1.62e-06 1.62e-06 1e-06"/>
         <joint name="left_shoulder_pitch" class="pitch" range="-2.356194 2.356194"/>
         <geom class="bracket" size="0.012 0.010 0.012" pos="0 0.012 0"/>
-        <body name="left_upper_arm" pos="0 0.028 0">
+        <body name="left_upper_arm" pos="0 0.032 0">
           <inertial pos="0 0 -0.04" mass="0.109" diaginertia="6.63e-05 6.63e-05 1.64e-05"/>
           <joint name="left_shoulder_roll" class="roll" range="-0.087266 2.356194"/>
           <geom class="servo" size="0.016 0.012 0.020" pos="0 0 -0.014"/>
@@ -127,7 +127,7 @@
         <inertial pos="0 -0.01 0" mass="0.015" diaginertia="1.62e-06 1.62e-06 1e-06"/>
         <joint name="right_shoulder_pitch" class="pitch" range="-2.356194 2.356194"/>
         <geom class="bracket" size="0.012 0.010 0.012" pos="0 -0.012 0"/>
-        <body name="right_upper_arm" pos="0 -0.028 0">
+        <body name="right_upper_arm" pos="0 -0.032 0">
           <inertial pos="0 0 -0.04" mass="0.109" diaginertia="6.63e-05 6.63e-05 1.64e-05"/>
           <joint name="right_shoulder_roll" class="roll" range="-2.356194 0.087266"/>
           <geom class="servo" size="0.016 0.012 0.020" pos="0 0 -0.014"/>
@@ -143,12 +143,12 @@
           </body>
         </body>
       </body>
-      <body name="left_hip" pos="0.0185 0.017 -0.06265">
-        <inertial pos="-0.0096 0.0041 -0.0193" mass="0.07" diaginertia="1.71e-05 2.11e-05 1.46e-05"/>
+      <body name="left_hip" pos="-0.0007 0.017 -0.06265">
+        <inertial pos="0 0.0056 -0.0193" mass="0.07" diaginertia="1.71e-05 2.11e-05 1.46e-05"/>
         <joint name="left_hip_roll" class="roll" range="-0.240855 0.518363"/>
-        <geom class="servo" size="0.016 0.012 0.020" pos="-0.004 0 -0.006"/>
-        <geom class="bracket" size="0.004 0.016 0.018" pos="-0.0192 0.00825 -0.022"/>
-        <body name="left_thigh" pos="-0.0192 0.00825 -0.0385">
+        <geom class="servo" size="0.016 0.012 0.020" pos="0 0 -0.006"/>
+        <geom class="bracket" size="0.016 0.004 0.018" pos="0 0.0113 -0.022"/>
+        <body name="left_thigh" pos="0 0.0113 -0.0385">
           <inertial pos="0 0 -0.0325" mass="0.103" diaginertia="4.68e-05 4.4e-05 1.82e-05"/>
           <joint name="left_hip_pitch" class="pitch" range="-2.076942 1.867502"/>
           <geom class="servo" size="0.012 0.016 0.020" pos="0 0 -0.012"/>
@@ -164,30 +164,35 @@
             <geom class="shell" size="0.003 0.015 0.022" pos="0.013 0 -0.032"/>
             <geom name="left_shank_collision" class="limb" fromto="0 0 -0.012 0 0 -0.053" size="0.015"/>
             <body name="left_ankle" pos="0 0 -0.065">
-              <inertial pos="0.00985 -0.0041 -0.0193" mass="0.069" diaginertia="1.68e-05 2.08e-05 1.44e-05"/>
+              <inertial pos="0 -0.0057 -0.0193" mass="0.069" diaginertia="1.68e-05 2.08e-05 1.44e-05"/>
               <joint name="left_ankle_pitch" class="pitch" range="-2.003638 1.708677"/>
               <geom class="servo" size="0.012 0.016 0.020" pos="0 0 -0.006"/>
-              <geom class="servo" size="0.016 0.012 0.014" pos="0.0157 -0.00825 -0.036"/>
-              <body name="left_foot" pos="0.0197 -0.00825 -0.0385">
-                <inertial pos="-0.0197 0.00825 -0.017" mass="0.042" diaginertia="6.1e-06 9.25e-06 1.44e-05"/>
+              <geom class="servo" size="0.016 0.012 0.014" pos="0 -0.0115 -0.036"/>
+              <body name="left_foot" pos="0 -0.0115 -0.0385">
+                <!-- bracket (12 g) at the roll axis and sole plate (30 g) -->
+                <inertial pos="0 0.0186 -0.0151" mass="0.042" diaginertia="2.1e-05 3.2e-05 4.9e-05"/>
                 <joint name="left_ankle_roll" class="roll" range="-0.483456 0.165806"/>
-                <geom class="bracket" size="0.010 0.014 0.006" pos="0 0 -0.011"/>
-                <geom class="plate" size="0.025 0.020 0.003" pos="-0.0197 0.00825 -0.0201"/>
-                <geom name="left_sole" class="sole" size="0.025 0.020 0.003" pos="-0.0197 0.00825 -0.0201"/>
-                <geom name="left_foot_pad" class="pad" size="0.025 0.020 0.0005" pos="-0.0197 0.00825 -0.0236"/>
-                <site name="left_foot_pad" class="pad" size="0.0255 0.0205 0.0015" pos="-0.0197 0.00825 -0.0236"/>
-                <site name="left_sole_center" class="marker" pos="-0.0197 0.00825 -0.0241"/>
+                <geom class="bracket" size="0.010 0.014 0.005" pos="0 0 -0.005"/>
+                <geom class="plate" size="0.054 0.036 0.00775" pos="0 0.026 -0.01775"/>
+                <!-- sole and pad: a body of their own, so that a compliant
+                     ground can carry its spring with the foot (terrains) -->
+                <body name="left_sole">
+                  <geom name="left_sole" class="sole" size="0.054 0.036 0.00775" pos="0 0.026 -0.01775"/>
+                  <geom name="left_foot_pad" class="pad" size="0.054 0.036 0.0005" pos="0 0.026 -0.026"/>
+                  <site name="left_foot_pad" class="pad" size="0.0545 0.0365 0.0015" pos="0 0.026 -0.026"/>
+                  <site name="left_sole_center" class="marker" pos="0 0.026 -0.0265"/>
+                </body>
               </body>
             </body>
           </body>
         </body>
       </body>
-      <body name="right_hip" pos="0.0185 -0.017 -0.06265">
-        <inertial pos="-0.0096 -0.0041 -0.0193" mass="0.07" diaginertia="1.71e-05 2.11e-05 1.46e-05"/>
+      <body name="right_hip" pos="-0.0007 -0.017 -0.06265">
+        <inertial pos="0 -0.0056 -0.0193" mass="0.07" diaginertia="1.71e-05 2.11e-05 1.46e-05"/>
         <joint name="right_hip_roll" class="roll" range="-0.518363 0.240855"/>
-        <geom class="servo" size="0.016 0.012 0.020" pos="-0.004 0 -0.006"/>
-        <geom class="bracket" size="0.004 0.016 0.018" pos="-0.0192 -0.00825 -0.022"/>
-        <body name="right_thigh" pos="-0.0192 -0.00825 -0.0385">
+        <geom class="servo" size="0.016 0.012 0.020" pos="0 0 -0.006"/>
+        <geom class="bracket" size="0.016 0.004 0.018" pos="0 -0.0113 -0.022"/>
+        <body name="right_thigh" pos="0 -0.0113 -0.0385">
           <inertial pos="0 0 -0.0325" mass="0.103" diaginertia="4.68e-05 4.4e-05 1.82e-05"/>
           <joint name="right_hip_pitch" class="pitch" range="-2.076942 1.867502"/>
           <geom class="servo" size="0.012 0.016 0.020" pos="0 0 -0.012"/>
@@ -203,19 +208,24 @@
             <geom class="shell" size="0.003 0.015 0.022" pos="0.013 0 -0.032"/>
             <geom name="right_shank_collision" class="limb" fromto="0 0 -0.012 0 0 -0.053" size="0.015"/>
             <body name="right_ankle" pos="0 0 -0.065">
-              <inertial pos="0.00985 0.0041 -0.0193" mass="0.069" diaginertia="1.68e-05 2.08e-05 1.44e-05"/>
+              <inertial pos="0 0.0057 -0.0193" mass="0.069" diaginertia="1.68e-05 2.08e-05 1.44e-05"/>
               <joint name="right_ankle_pitch" class="pitch" range="-2.003638 1.708677"/>
               <geom class="servo" size="0.012 0.016 0.020" pos="0 0 -0.006"/>
-              <geom class="servo" size="0.016 0.012 0.014" pos="0.0157 0.00825 -0.036"/>
-              <body name="right_foot" pos="0.0197 0.00825 -0.0385">
-                <inertial pos="-0.0197 -0.00825 -0.017" mass="0.042" diaginertia="6.1e-06 9.25e-06 1.44e-05"/>
+              <geom class="servo" size="0.016 0.012 0.014" pos="0 0.0115 -0.036"/>
+              <body name="right_foot" pos="0 0.0115 -0.0385">
+                <!-- bracket (12 g) at the roll axis and sole plate (30 g) -->
+                <inertial pos="0 -0.0186 -0.0151" mass="0.042" diaginertia="2.1e-05 3.2e-05 4.9e-05"/>
                 <joint name="right_ankle_roll" class="roll" range="-0.165806 0.483456"/>
-                <geom class="bracket" size="0.010 0.014 0.006" pos="0 0 -0.011"/>
-                <geom class="plate" size="0.025 0.020 0.003" pos="-0.0197 -0.00825 -0.0201"/>
-                <geom name="right_sole" class="sole" size="0.025 0.020 0.003" pos="-0.0197 -0.00825 -0.0201"/>
-                <geom name="right_foot_pad" class="pad" size="0.025 0.020 0.0005" pos="-0.0197 -0.00825 -0.0236"/>
-                <site name="right_foot_pad" class="pad" size="0.0255 0.0205 0.0015" pos="-0.0197 -0.00825 -0.0236"/>
-                <site name="right_sole_center" class="marker" pos="-0.0197 -0.00825 -0.0241"/>
+                <geom class="bracket" size="0.010 0.014 0.005" pos="0 0 -0.005"/>
+                <geom class="plate" size="0.054 0.036 0.00775" pos="0 -0.026 -0.01775"/>
+                <!-- sole and pad: a body of their own, so that a compliant
+                     ground can carry its spring with the foot (terrains) -->
+                <body name="right_sole">
+                  <geom name="right_sole" class="sole" size="0.054 0.036 0.00775" pos="0 -0.026 -0.01775"/>
+                  <geom name="right_foot_pad" class="pad" size="0.054 0.036 0.0005" pos="0 -0.026 -0.026"/>
+                  <site name="right_foot_pad" class="pad" size="0.0545 0.0365 0.0015" pos="0 -0.026 -0.026"/>
+                  <site name="right_sole_center" class="marker" pos="0 -0.026 -0.0265"/>
+                </body>
               </body>
             </body>
           </body>
@@ -256,26 +266,26 @@
   <keyframe>
     <!-- settled on a flat floor at z = 0; ctrl holds each pose -->
     <key name="zero"
-      qpos="0.00018 0 0.29346 1 0 0.00036 0
+      qpos="-0.00015 0 0.29584 1 0 -0.00044 0
             0 0 0 0 0 0 0
-            0.00046 -0.00009 -0.00001 -0.00011 0.00149 -0.00046 -0.00009 -0.00001 -0.00011 -0.00149"
+            0.00073 0.00026 0.00027 0.00028 0.00221 -0.00073 0.00026 0.00027 0.00028 -0.00221"
       ctrl="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
     <!-- the paper's stable position: both feet loaded, knees slightly bent -->
     <key name="stable"
-      qpos="-0.00006 0 0.28936 1 0 -0.00077 0
-            0 0.00001 0 0 0.00001 0 0
-            0.00046 -0.25005 0.50355 -0.25074 0.00148 -0.00046 -0.25005 0.50355 -0.25074 -0.00148"
+      qpos="-0.00059 0 0.29174 1 0 -0.00194 0
+            0 0.00002 0 0 0.00002 0 0
+            0.00073 -0.24969 0.50394 -0.25032 0.00221 -0.00073 -0.24969 0.50394 -0.25032 -0.00221"
       ctrl="0 0 0 0 0 0 0 0 -0.25 0.5 -0.25 0 0 -0.25 0.5 -0.25 0"/>
-    <!-- weight shifted onto one foot: centre of mass over that sole's centre -->
+    <!-- weight shifted onto one foot: centre of mass 14 mm inside that sole -->
     <key name="lean_left"
-      qpos="-0.00009 0.03652 0.28622 1 -0.00121 -0.00086 -0.00029
-            0 0.00001 0.00001 0 0.00001 0.00001 0
-            -0.17685 -0.25067 0.50516 -0.25135 0.16672 -0.17592 -0.24943 0.50184 -0.2501 0.17447"
-      ctrl="0 0 0 0 0 0 0 -0.174 -0.25 0.5 -0.25 0.174 -0.174 -0.25 0.5 -0.25 0.174"/>
+      qpos="-0.00054 0.00185 0.28955 0.99999 -0.00286 -0.0019 0.00013
+            0 0.00002 0.00002 0 0.00002 0.00002 0
+            -0.14253 -0.25019 0.50499 -0.25081 0.14905 -0.14069 -0.24919 0.50282 -0.24984 0.14223"
+      ctrl="0 0 0 0 0 0 0 -0.14 -0.25 0.5 -0.25 0.14 -0.14 -0.25 0.5 -0.25 0.14"/>
     <key name="lean_right"
-      qpos="-0.00009 -0.03652 0.28622 1 0.00121 -0.00086 0.00029
-            0 0.00001 -0.00001 0 0.00001 -0.00001 0
-            0.17592 -0.24943 0.50184 -0.2501 -0.17447 0.17685 -0.25067 0.50516 -0.25135 -0.16672"
-      ctrl="0 0 0 0 0 0 0 0.174 -0.25 0.5 -0.25 -0.174 0.174 -0.25 0.5 -0.25 -0.174"/>
+      qpos="-0.00054 -0.00185 0.28955 0.99999 0.00286 -0.0019 -0.00013
+            0 0.00002 -0.00002 0 0.00002 -0.00002 0
+            0.14069 -0.24919 0.50282 -0.24984 -0.14223 0.14253 -0.25019 0.50499 -0.25081 -0.14905"
+      ctrl="0 0 0 0 0 0 0 0.14 -0.25 0.5 -0.25 -0.14 0.14 -0.25 0.5 -0.25 -0.14"/>
   </keyframe>
 </mujoco>
