@@ -318,37 +318,62 @@ def geoms_by_body(model: mujoco.MjModel) -> dict[int, list[tuple[str, Any]]]:
     return out
 
 
+# Line colours: per foot where a panel compares the feet, per quantity in
+# the one-foot V_out/ADC panels (same side colour would make them one line).
+SIDE_COLOURS = {"left": [40, 120, 220], "right": [220, 80, 40]}
+V_OUT_COLOUR = [30, 150, 60]
+ADC_COLOUR = [150, 50, 200]
+V_REF_COLOUR = [90, 90, 90]
+# Series names (legends) with their units.
+UNITS = {"f_press": "N", "z": "m", "V_out": "V", "adc": "V", "foot_z": "m"}
+# The robot stands about 0.36 m tall at the origin and walks along +x.
+EYE_POSITION = [0.45, -0.85, 0.35]
+EYE_TARGET = [0.1, 0.0, 0.17]
+
+
 def blueprint():
+    """Default viewer layout. View contents are explicit entity paths or a
+    trailing `/**`: Rerun's query expressions have no inner wildcards."""
     import rerun.blueprint as rrb
 
     def ts(name, *paths):
         return rrb.TimeSeriesView(name=name, contents=list(paths))
 
+    def per_side(q):
+        return [f"feet/{s}/{q}" for s in SIDES]
+
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="robot", origin="/", contents=["world/**"]),
+                rrb.Spatial3DView(
+                    name="robot",
+                    origin="/",
+                    contents=["world/**"],
+                    eye_controls=rrb.EyeControls3D(
+                        kind=rrb.Eye3DKind.Orbital,
+                        position=EYE_POSITION,
+                        look_target=EYE_TARGET,
+                        eye_up=[0, 0, 1],
+                    ),
+                ),
                 rrb.TextLogView(name="controller events", origin="controller/events"),
                 row_shares=[3, 1],
             ),
             rrb.Vertical(
-                ts(
-                    "left foot: V_out, ADC, V_REF",
-                    "feet/left/V_out",
-                    "feet/left/adc",
-                    "feet/v_ref",
+                *(
+                    ts(
+                        f"{s} foot: V_out, ADC, V_REF [V]",
+                        f"feet/{s}/V_out",
+                        f"feet/{s}/adc",
+                        "feet/v_ref",
+                    )
+                    for s in SIDES
                 ),
-                ts(
-                    "right foot: V_out, ADC, V_REF",
-                    "feet/right/V_out",
-                    "feet/right/adc",
-                    "feet/v_ref",
-                ),
-                ts("pad force f_press [N]", "feet/*/f_press"),
-                ts("sensor z [m]", "feet/*/z"),
+                ts("pad force f_press [N]", *per_side("f_press")),
+                ts("sensor deflection z [m]", *per_side("z")),
                 ts("leg x positions (Fig. 5) [m]", "legs/x/**"),
                 ts(
-                    "controller",
+                    "controller: phase, stance, steps [code, side, count]",
                     "controller/phase",
                     "controller/stance",
                     "controller/steps",
@@ -356,7 +381,9 @@ def blueprint():
             ),
             column_shares=[3, 2],
         ),
-        collapse_panels=True,
+        rrb.BlueprintPanel(expanded=True),
+        rrb.SelectionPanel(expanded=True),
+        rrb.TimePanel(expanded=True),
     )
 
 
@@ -379,23 +406,30 @@ class RerunLog:
                 self.bodies[b] = path
             for name, arch in items:
                 rec.log(f"{path}/{name}", arch, static=True)
-        for s, c in zip(SIDES, ([40, 120, 220], [220, 80, 40]), strict=True):
+        for s in SIDES:
+            c = SIDE_COLOURS[s]
+            own = {"V_out": V_OUT_COLOUR, "adc": ADC_COLOUR}
             for q in SERIES[:4] + ("foot_z",):
+                name = "ADC" if q == "adc" else q
                 rec.log(
                     f"feet/{s}/{q}",
-                    rr.SeriesLines(colors=[c], names=f"{s} {q}"),
+                    rr.SeriesLines(
+                        colors=[own.get(q, c)], names=f"{s} {name} [{UNITS[q]}]"
+                    ),
                     static=True,
                 )
             rec.log(
                 f"legs/x/{s}",
-                rr.SeriesLines(colors=[c], names=f"{s} foot x"),
+                rr.SeriesLines(colors=[c], names=f"{s} foot x [m]"),
                 static=True,
             )
         rec.log(
             "feet/v_ref",
-            rr.SeriesLines(colors=[[90, 90, 90]], names="V_REF"),
+            rr.SeriesLines(colors=[V_REF_COLOUR], names="V_REF [V]"),
             static=True,
         )
+        for q in ("phase", "stance", "steps"):
+            rec.log(f"controller/{q}", rr.SeriesLines(names=q), static=True)
         if self.scenario is not None:
             rec.log(
                 "scenario",

@@ -141,3 +141,96 @@ def test_contact_arrows_carry_the_robots_weight():
     assert np.abs(force[:, :2].sum(0)).max() < 0.02 * weight
     # the ground pushes up on the soles, which sit near z = 0
     assert (force[:, 2] >= 0).all() and np.abs(pos[:, 2]).max() < 0.005
+
+
+@pytest.fixture(scope="module")
+def short_rrd(tmp_path_factory):
+    from khr3hv.cli import main
+
+    out = tmp_path_factory.mktemp("bp") / "run"
+    argv = ["run", "--duration", "0.3", "--quiet", "--no-plots", "--out", str(out)]
+    assert main(argv) == 0
+    return out / "recording.rrd"
+
+
+def _views(part):
+    import rerun.blueprint as rrb
+
+    if isinstance(part, rrb.View):
+        yield part
+    else:
+        for sub in part.contents:
+            yield from _views(sub)
+
+
+# the archetype whose columns each view kind draws
+_DRAWS = {"TimeSeries": ":Scalars:scalars", "TextLog": ":TextLog:text", "3D": ":"}
+
+
+def test_blueprint_queries_match_logged_entities(short_rrd):
+    """Every query expression of every view selects logged data of the kind
+    the view draws, by Rerun's own entity path filter."""
+    import rerun.server
+
+    bp = recording.blueprint()
+    views = list(_views(bp.root_container))
+    assert len(views) == 8
+    srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(short_rrd)]})
+    try:
+        ds = srv.client().get_dataset("runs")
+        matched = {}
+        for v in views:
+            exprs = [v.contents] if isinstance(v.contents, str) else v.contents
+            origin = str(v.origin).strip("/")
+            for e in exprs:
+                e = e.replace("$origin", origin)
+                names = ds.filter_contents([e]).reader(index="sim_time").schema().names
+                hits = [n for n in names if _DRAWS[v.class_identifier] in n]
+                assert hits, (v.name, e)
+                matched[(v.name, e)] = hits
+        static = ds.reader(index=None).to_pandas()
+    finally:
+        srv.shutdown()
+    # the two panels that were empty: both feet, as Scalars
+    assert matched[("pad force f_press [N]", "feet/left/f_press")] == [
+        "/feet/left/f_press:Scalars:scalars"
+    ]
+    assert matched[("sensor deflection z [m]", "feet/right/z")] == [
+        "/feet/right/z:Scalars:scalars"
+    ]
+    assert {"/world/torso:Transform3D:translation"} <= set(
+        matched[("robot", "world/**")]
+    )
+
+    def first(name):
+        return static[name].dropna().iloc[0].tolist()
+
+    # V_out and the ADC trace of one foot are told apart by colour; units in
+    # the legend names and the view titles
+    for s in robot.SIDES:
+        cv = first(f"/feet/{s}/V_out:SeriesLines:colors")
+        ca = first(f"/feet/{s}/adc:SeriesLines:colors")
+        assert cv != ca
+        assert first(f"/feet/{s}/adc:SeriesLines:names") == [f"{s} ADC [V]"]
+        assert first(f"/feet/{s}/f_press:SeriesLines:names") == [f"{s} f_press [N]"]
+    for v in views[2:]:
+        assert str(v.name).endswith("]"), v.name
+
+
+def test_blueprint_camera_and_panels():
+    import rerun.blueprint as rrb
+
+    bp = recording.blueprint()
+    assert not bp.collapse_panels
+    for p in (bp.blueprint_panel, bp.selection_panel, bp.time_panel):
+        assert p.state == rrb.PanelState.Expanded
+    (view3d,) = [v for v in _views(bp.root_container) if v.class_identifier == "3D"]
+    eye = view3d.properties["EyeControls3D"]
+    pos = np.array(eye.position.as_arrow_array().to_pylist()[0])
+    target = np.array(eye.look_target.as_arrow_array().to_pylist()[0])
+    # about 1 m off, from the side and a little above the 0.36 m tall robot
+    dist = np.linalg.norm(pos - target)
+    assert 0.6 < dist < 1.2
+    assert 0.1 < target[2] < 0.3 and abs(target[1]) < 0.05
+    assert abs(pos[1] - target[1]) > abs(pos[0] - target[0])  # side-on
+    assert 0 < pos[2] - target[2] < 0.5 * dist  # not steeply down
