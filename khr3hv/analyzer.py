@@ -474,7 +474,7 @@ def load_npz(path: str | os.PathLike) -> Log:
 
 def load_rrd(path: str | os.PathLike) -> Log:
     """A simulation's recording.rrd, read with khr3hv.inspect_cmd (read_frame,
-    arrays): the ADC counts as volts (what a real analyzer records), the
+    arrays): the ADC reading (logged in volts) as counts and volts, the
     true V_out and f_press and the run's ground-truth metrics in meta."""
     from khr3hv import inspect_cmd
 
@@ -484,7 +484,8 @@ def load_rrd(path: str | os.PathLike) -> Log:
         raise ValueError(f"{Path(path).name}: {e}") from None
     adc = scenario.get("adc", {})
     lsb = float(adc.get("full_scale", ADC_REF_V)) / (1 << int(adc.get("bits", 10)))
-    counts = np.rint(a["adc"]).astype(np.int64)
+    # the recording logs the ADC reading in volts (counts * lsb)
+    counts = np.rint(np.asarray(a["adc"], float) / lsb).astype(np.int64)
     t = np.asarray(a["time"], float)
     meta = {"v_out_true": a["V_out"], "f_press": a["f_press"]}
     try:

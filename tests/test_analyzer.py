@@ -395,3 +395,47 @@ def test_compare_with_rrd_recording(tmp_path):
     rc = cli.main(["analyze", str(EXAMPLES / "analyzer_walk_synthetic.csv"),
                    "--compare", str(out / "recording.rrd")])  # fmt: skip
     assert rc == 0
+
+
+def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
+    """One episode, both recorded (.rrd) and traced (.npz): loading the
+    recording gives the same ADC counts, volts, steps and transit delays as
+    the trace, directly and through `analyze --compare`."""
+    import json
+
+    from khr3hv import cli, episode, recording
+
+    cfg = episode.EpisodeConfig(duration=3.5, terrain="smooth-soft")
+    rrd = tmp_path / "recording.rrd"
+    stream = recording.open_stream(path=rrd)
+    adc = {"bits": cfg.adc.bits, "full_scale": cfg.adc.full_scale, "period": 0.01}
+    log = recording.RerunLog(
+        stream, v_ref=analyzer.default_v_ref(), scenario={"adc": adc}
+    )
+    rec = recording.Recorder(adc_lsb=cfg.adc.lsb, log=log)
+    r = episode.run(cfg, seeds=[0], trace=True, on_tick=rec)
+    rec.finish()
+    stream.flush()
+    stream.disconnect()
+    npz = analyzer.save_trace(r, tmp_path / "trace.npz")
+
+    from_rrd, from_npz = analyzer.load(rrd), analyzer.load(npz)
+    np.testing.assert_array_equal(from_rrd.counts, r.trace["adc_counts"][:, 0])
+    np.testing.assert_array_equal(from_rrd.v, from_npz.v)
+    np.testing.assert_allclose(from_rrd.t, from_npz.t, atol=1e-12)
+    assert from_rrd.counts.max() > 100  # counts, not volts rounded
+    a_rrd, a_npz = analyzer.analyze(from_rrd), analyzer.analyze(from_npz)
+    s = a_rrd.summary()
+    assert s["steps"] >= 1 and s["transit_delays_measured"] >= 1
+    assert 0 < s["mean_transit_delay_s"] < 0.5
+    for f_rrd, f_npz in zip(a_rrd.feet, a_npz.feet, strict=True):
+        np.testing.assert_allclose(f_rrd.steps, f_npz.steps, atol=1e-12)
+        np.testing.assert_allclose(f_rrd.delays, f_npz.delays, atol=1e-12)
+    assert s == pytest.approx(a_npz.summary(), nan_ok=True)
+
+    out = tmp_path / "a.json"
+    rc = cli.main(["analyze", str(npz), "--compare", str(rrd), "--json", str(out)])
+    assert rc == 0
+    both = json.loads(out.read_text())
+    assert both["recording.rrd"] == pytest.approx(both["trace.npz"], nan_ok=True)
+    assert both["recording.rrd"]["steps"] == s["steps"]
