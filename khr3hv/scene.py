@@ -7,6 +7,7 @@ chosen FlexiForce parameters, with one pad per foot or four.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Protocol
 
@@ -90,17 +91,22 @@ def _quad_pads(spec: mujoco.MjSpec, side: str, params: SensorParams) -> None:
 
 def build_spec(
     *,
-    terrain: Terrain | None = None,
+    terrain: Terrain | str | os.PathLike | None = None,
     sensor: str | SensorParams = DEFAULT_PRESET,
     pads: str = "single",
 ) -> mujoco.MjSpec:
-    """The scene as an MjSpec: the robot, `terrain` (None: the flat floor of
+    """The scene as an MjSpec: the robot, `terrain` (a Terrain, a preset name
+    or .toml path as khr3hv.terrains.get takes; None: the flat floor of
     scene.xml) and one FlexiForce sensor per pad with the `sensor` preset or
     parameters. `pads` is "single" (sensors left/right_foot_pressure) or
     "quad" (left_foot_pressure_toe_inner, ...; robot.sensor_names)."""
     if pads not in robot.PAD_LAYOUTS:
         raise ValueError(f"pads is {pads!r}; allowed: {robot.PAD_LAYOUTS}")
     params = _params(sensor)
+    if isinstance(terrain, (str, os.PathLike)):
+        from khr3hv import terrains
+
+        terrain = terrains.get(terrain)
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     if pads == "single":
         for side in robot.SIDES:
@@ -116,7 +122,7 @@ def build_spec(
 
 def build_model(
     *,
-    terrain: Terrain | None = None,
+    terrain: Terrain | str | os.PathLike | None = None,
     sensor: str | SensorParams = DEFAULT_PRESET,
     pads: str = "single",
 ) -> mujoco.MjModel:

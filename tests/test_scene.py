@@ -170,3 +170,28 @@ def test_each_foot_has_its_own_ground_spring():
         q = d.joint(f"terrain_{robot.SOLE_BODIES[side]}_z").qpos[0]
         assert q == pytest.approx(load / t.stiffness, rel=0.02)
     assert f[-1].sum() == pytest.approx(mujoco.mj_getTotalmass(m) * 9.81, rel=0.01)
+
+
+def _same_model(a, b):
+    for f in ("geom_size", "geom_pos", "jnt_stiffness", "dof_damping", "body_mass"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    np.testing.assert_array_equal(a.hfield_data, b.hfield_data)
+
+
+def test_terrain_by_preset_name_or_toml_path(tmp_path):
+    """terrain= takes what the CLI and EpisodeConfig take: a preset name or a
+    .toml path (khr3hv.terrains.get), and builds the same scene."""
+    m = scene.build_model(terrain="non-smooth-soft")
+    _same_model(m, scene.build_model(terrain=terrains.get("non-smooth-soft")))
+    assert m.nhfield == 1 and m.ngeom > 0
+    toml = tmp_path / "stiff.toml"
+    toml.write_text('preset = "smooth-soft"\nstiffness = 20000.0\n')
+    for path in (toml, str(toml)):
+        mt = scene.build_model(terrain=path)
+        _same_model(mt, scene.build_model(terrain=terrains.load_toml(toml)))
+        # the two sole springs carry the file's stiffness, not the preset's
+        assert sorted(mt.jnt_stiffness[mt.jnt_stiffness > 0]) == [2e4, 2e4]
+    soft = scene.build_spec(terrain="smooth-soft").compile()
+    assert sorted(soft.jnt_stiffness[soft.jnt_stiffness > 0]) == [5e3, 5e3]
+    with pytest.raises(ValueError, match="unknown"):
+        scene.build_model(terrain="no-such-terrain")
