@@ -24,6 +24,28 @@ NOUT = len(OUTPUTS)
 CIRCUITS = ("divider", "inverting")
 _CIRCUIT_KEYS = {"divider": ("supply", "rm"), "inverting": ("vt", "rf")}
 
+# Limits on eq. (1) that keep the plugin's integrator cheap, checked at F_REF
+# (the stiffest, least damped point of any load up to it); the plugin checks
+# the same numbers. A faster film needs sub-steps below 1 ns at a 1 ms step; a
+# less damped one rings for thousands of periods after each load change.
+F_REF = 100.0  # [N]
+OMEGA_MAX = 1e8  # natural frequency at F_REF [rad/s]
+ZETA_MIN = 0.002  # damping ratio at F_REF
+
+
+def stiffness_at(ks: float, kn: float, force: float) -> float:
+    """ks + 3 kn z^2 at the static deflection under `force` [N], as the plugin
+    computes it: Newton on ks z + kn z^3 = force from above."""
+    z = force / ks
+    if kn > 0:
+        z = min(z, math.cbrt(force / kn))
+    for _ in range(200):
+        dz = (ks * z + kn * z * z * z - force) / (ks + 3 * kn * z * z)
+        z -= dz
+        if not abs(dz) > 1e-15 * z:
+            break
+    return ks + 3 * kn * z * z
+
 
 @dataclass(kw_only=True, frozen=True)
 class SensorParams:
@@ -69,6 +91,34 @@ class SensorParams:
             raise ValueError(
                 f"sensor field 'rmin' = {self.rmin!r} must be below r0 = {self.r0!r}"
                 "; allowed range (0, r0)"
+            )
+        self._check_dynamics()
+
+    def _check_dynamics(self) -> None:
+        k = stiffness_at(self.ks, self.kn, F_REF)
+        omega = math.sqrt(k / self.ms)
+        if not omega <= OMEGA_MAX:
+            kmax = OMEGA_MAX**2 * self.ms
+            if self.ks < kmax:
+                z = 3 * F_REF / (2 * self.ks + kmax)  # where ks + 3 kn z^2 = kmax
+                other = f"'kn' <= {(kmax - self.ks) / (3 * z * z):.6g}"
+            else:
+                other = f"'ks' <= {kmax:.6g} and 'kn' = 0"
+            raise ValueError(
+                f"sensor fields 'ms' = {self.ms!r}, 'ks' = {self.ks!r}, 'kn' = "
+                f"{self.kn!r} give a natural frequency sqrt((ks + 3 kn z^2) / ms) "
+                f"of {omega:.6g} rad/s at {F_REF:g} N; allowed at most "
+                f"{OMEGA_MAX:g} rad/s: 'ms' >= {k / OMEGA_MAX**2:.6g}, or with "
+                f"this ms {other}"
+            )
+        bmin = 2 * ZETA_MIN * math.sqrt(self.ms * k)
+        if not self.bs >= bmin:
+            raise ValueError(
+                f"sensor field 'bs' = {self.bs!r} gives a damping ratio "
+                f"bs / (2 sqrt(ms (ks + 3 kn z^2))) of "
+                f"{self.bs / (2 * math.sqrt(self.ms * k)):.6g} at {F_REF:g} N; "
+                f"allowed at least {ZETA_MIN:g}: with these ms, ks, kn the "
+                f"allowed range of 'bs' is [{bmin:.6g}, inf)"
             )
 
     def replace(self, **changes) -> SensorParams:

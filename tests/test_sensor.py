@@ -1,5 +1,8 @@
 """The khr3hv.flexiforce plugin against independent oracles."""
 
+import math
+import time
+
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -415,3 +418,94 @@ def test_python_params_replace_rejects_unknown_field():
         sensor.SensorParams().replace(stiffness=1.0)
     with pytest.raises(ValueError, match="unknown sensor preset"):
         sensor.preset("a999")
+
+
+# values inside each key's own range that made a 1 ms step take from 6 ms
+# (undamped: V_out rings below its unloaded value) to 41 s (kn = 1e40)
+STALLING = [
+    ({"kn": 1e40}, "'kn' <="),
+    ({"bs": 0.0}, "allowed range of 'bs' is ["),
+    ({"ms": 1e-9, "bs": 0.0}, "'ms' >="),
+]
+
+
+@pytest.mark.parametrize(("fields", "message"), STALLING)
+def test_stalling_dynamics_rejected_in_python(fields, message):
+    with pytest.raises(ValueError, match="allowed at") as err:
+        sensor.SensorParams(**fields)
+    assert message in str(err.value)
+
+
+@pytest.mark.parametrize(("fields", "message"), STALLING)
+def test_stalling_dynamics_fail_compilation_fast(fields, message):
+    # the plugin parses its config itself (MJCF need not come from Python)
+    spec = block_spec()
+    config = dict(spec.plugins[0].config)
+    config.update({k: repr(v) for k, v in fields.items()})
+    spec.plugins[0].config = config
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="allowed at") as err:
+        spec.compile()
+    assert time.perf_counter() - t0 < 1
+    assert message in str(err.value)
+
+
+def edge_params(kn=5e17, zeta=sensor.ZETA_MIN, scale=1 + 1e-9):
+    """The fastest, least damped sensor with this kn that is accepted."""
+    k = sensor.stiffness_at(1e7, kn, sensor.F_REF)
+    ms = k / sensor.OMEGA_MAX**2 * scale
+    return sensor.SensorParams(ms=ms, bs=2 * zeta * math.sqrt(ms * k) * scale, kn=kn)
+
+
+@pytest.mark.parametrize("kn", [0.0, 5e17, 1e24, 1e30])
+def test_python_and_plugin_limits_agree(kn):
+    ok = edge_params(kn)
+    block_spec(params=ok).compile()
+    for bad in ({"ms": ok.ms * (1 - 1e-6)}, {"bs": ok.bs * (1 - 1e-6)}):
+        with pytest.raises(ValueError, match="allowed at"):
+            ok.replace(**bad)
+        spec = block_spec(params=ok)
+        config = dict(spec.plugins[0].config)
+        config.update({k: repr(v) for k, v in bad.items()})
+        spec.plugins[0].config = config
+        with pytest.raises(ValueError, match="allowed at"):
+            spec.compile()
+
+
+def test_edge_of_the_limits_steps_in_bounded_time():
+    # load steps, an impact and a periodic load up to 50 N
+    def load(t):
+        return (
+            15.0 * (0.05 < t < 0.15)
+            + 50.0 * (0.2 < t < 0.21)
+            + 10 * (1 - np.cos(2 * np.pi * 8 * t)) * (t > 0.25)
+        )
+
+    for kn in (5e17, 1e24):
+        model = block_spec(params=edge_params(kn), touch=False).compile()
+        t0 = time.perf_counter()
+        out, _ = run(model, 400, force=load)
+        # measured ~0.1 ms per step; 41 s per step before the limits
+        assert time.perf_counter() - t0 < 20
+        assert np.all(np.isfinite(out))
+
+
+def test_substep_budget_bounds_a_step_and_is_counted():
+    # a load 50 x F_REF on the least damped accepted sensor runs out of
+    # sub-steps: the step still ends, finite, and plugin_state[2] counts it
+    model = block_spec(params=edge_params(5e17), touch=False).compile()
+    data = mujoco.MjData(model)
+    for _ in range(60):
+        mujoco.mj_step(model, data)
+    assert data.plugin_state[2] == 0
+    t0 = time.perf_counter()
+    for _ in range(40):
+        data.xfrc_applied[1, 2] = -5000.0
+        mujoco.mj_step(model, data)
+    assert time.perf_counter() - t0 < 20
+    assert np.all(np.isfinite(data.plugin_state)) and np.all(
+        np.isfinite(data.sensordata)
+    )
+    assert data.plugin_state[2] > 0
+    mujoco.mj_resetData(model, data)
+    assert data.plugin_state[2] == 0

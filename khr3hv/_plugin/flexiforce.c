@@ -5,8 +5,8 @@
 //   sigma = (96/5) (H W Y / L^4) (z^2 - L z)                           (2)
 //   R = R0 (1 + pi sigma),  V_sensor = I R                             (3)
 //
-// f_press is the contact load through the film (see press_force). The state (z, v) lives in
-// plugin_state and is advanced in `advance` by an exponential integrator that
+// f_press is the contact load through the film (see press_force). The state
+// (z, v) lives in plugin_state and is advanced in `advance` by an exponential integrator that
 // is exact for the linearised system with the force held over the step, in
 // adaptive sub-steps (step doubling) that resolve the cubic term.
 
@@ -79,6 +79,66 @@ static const char* config_value(const mjModel* m, int instance,
   return (s && s[0]) ? s : NULL;
 }
 
+// Limits on eq. (1) that keep `integrate` cheap, checked at F_REF (the
+// stiffest and least damped point of any load up to it); khr3hv.sensor has
+// the same numbers. A faster film needs sub-steps below 1 ns at a 1 ms
+// step; a less damped one rings for thousands of periods after each load
+// change (V_out dips below its unloaded value) and every period has to be
+// resolved.
+#define F_REF 100.0      // [N]
+#define OMEGA_MAX 1e8    // natural frequency at F_REF [rad/s]
+#define ZETA_MIN 0.002   // damping ratio at F_REF
+
+// the stiffness ks + 3 kn z^2 at the static deflection under force f:
+// Newton on ks z + kn z^3 = f from above (monotone, exact for kn = 0)
+static double stiffness_at(double ks, double kn, double f) {
+  double z = f / ks;
+  if (kn > 0) {
+    z = fmin(z, cbrt(f / kn));
+  }
+  for (int i = 0; i < 200; i++) {
+    double dz = (ks * z + kn * z * z * z - f) / (ks + 3 * kn * z * z);
+    z -= dz;
+    if (!(fabs(dz) > 1e-15 * z)) {
+      break;
+    }
+  }
+  return ks + 3 * kn * z * z;
+}
+
+static int check_dynamics(const Params* p, char* err, int errsz) {
+  double k = stiffness_at(p->ks, p->kn, F_REF);
+  double omega = sqrt(k / p->ms);
+  if (!(omega <= OMEGA_MAX)) {
+    double kmax = OMEGA_MAX * OMEGA_MAX * p->ms;
+    char other[160];
+    if (p->ks < kmax) {
+      double z = 3 * F_REF / (2 * p->ks + kmax);  // where ks + 3 kn z^2 = kmax
+      snprintf(other, sizeof(other), "'kn' <= %g", (kmax - p->ks) / (3 * z * z));
+    } else {
+      snprintf(other, sizeof(other), "'ks' <= %g and 'kn' = 0", kmax);
+    }
+    snprintf(err, errsz,
+             "khr3hv.flexiforce: keys 'ms' = %g, 'ks' = %g, 'kn' = %g give a "
+             "natural frequency sqrt((ks + 3 kn z^2) / ms) of %g rad/s at "
+             "%g N; allowed at most %g rad/s: 'ms' >= %g, or with this ms %s",
+             p->ms, p->ks, p->kn, omega, F_REF, OMEGA_MAX,
+             k / (OMEGA_MAX * OMEGA_MAX), other);
+    return -1;
+  }
+  double bmin = 2 * ZETA_MIN * sqrt(p->ms * k);
+  if (!(p->bs >= bmin)) {
+    snprintf(err, errsz,
+             "khr3hv.flexiforce: key 'bs' = %g gives a damping ratio "
+             "bs / (2 sqrt(ms (ks + 3 kn z^2))) of %g at %g N; allowed at "
+             "least %g: with these ms, ks, kn the allowed range of 'bs' is "
+             "[%g, inf)",
+             p->bs, p->bs / (2 * sqrt(p->ms * k)), F_REF, ZETA_MIN, bmin);
+    return -1;
+  }
+  return 0;
+}
+
 // parse and check an instance's config; on failure write a message to err
 static int parse_params(const mjModel* m, int instance, Params* p, char* err,
                         int errsz) {
@@ -140,7 +200,7 @@ static int parse_params(const mjModel* m, int instance, Params* p, char* err,
              p->rmin, p->r0);
     return -1;
   }
-  return 0;
+  return check_dynamics(p, err, errsz);
 }
 
 static int find_sensor(const mjModel* m, int instance) {
@@ -267,16 +327,27 @@ static void linear_step(const Params* p, double F, double h, double z,
   *v1 = -Q * a * e0 + (P - Q * half) * v;
 }
 
+// sub-step tries per timestep (about 3 ms of work): parameters that pass
+// check_dynamics stay below it up to F_REF; beyond it bounds the work
+#define MAX_TRIES 20000
+
 // advance (z, v) over H seconds with the force F held: sub-steps of
-// linear_step with step-doubling error control and Richardson extrapolation
-static void integrate(const Params* p, double F, double H, double* z,
-                      double* v) {
+// linear_step with step-doubling error control and Richardson extrapolation;
+// returns 1 when MAX_TRIES was reached and the rest of the step was taken in
+// one linear_step (stable, not error controlled)
+static int integrate(const Params* p, double F, double H, double* z,
+                     double* v) {
   const double rtol = 1e-7, atol = 1e-15;  // on (z, v / omega) [m]
   const double hmin = H / 1048576;
   double t = 0, h = H;
+  int tries = 0;
   while (H - t > 1e-12 * H) {
     if (h > H - t) {
       h = H - t;
+    }
+    if (++tries > MAX_TRIES) {
+      linear_step(p, F, H - t, *z, *v, z, v);
+      return 1;
     }
     double z1, v1, zh, vh, z2, v2;
     linear_step(p, F, h, *z, *v, &z1, &v1);
@@ -287,14 +358,16 @@ static void integrate(const Params* p, double F, double H, double* z,
     double tol = rtol * hypot(z2, v2 / w) + atol;
     double ratio = err > 0 ? tol / err : 1e30;
     if (ratio < 1 && h > hmin) {
-      h *= fmax(0.2, 0.9 * cbrt(ratio));
+      h = fmax(hmin, h * fmax(0.2, 0.9 * cbrt(ratio)));
       continue;
     }
     *z = z2 + (z2 - z1) / 3;
     *v = v2 + (v2 - v1) / 3;
     t += h;
-    h *= fmin(4.0, 0.9 * cbrt(ratio));
+    // never below hmin: else an accepted failing step shrinks h without end
+    h = fmax(hmin, h * fmin(4.0, 0.9 * cbrt(ratio)));
   }
+  return 0;
 }
 
 static void outputs(const Params* p, double F, double z, mjtNum* out) {
@@ -317,9 +390,11 @@ static void outputs(const Params* p, double F, double z, mjtNum* out) {
   out[6] = saturated;
 }
 
+// state: z [m], v [m/s], and the number of timesteps that ran out of
+// sub-steps (MAX_TRIES): 0 unless the load went far above F_REF
 static int ff_nstate(const mjModel* m, int instance) {
   check_instance(m, instance);
-  return 2;
+  return 3;
 }
 
 static int ff_nsensordata(const mjModel* m, int instance, int sensor_id) {
@@ -363,6 +438,7 @@ static void ff_reset(const mjModel* m, mjtNum* plugin_state, void* plugin_data,
   (void)instance;
   plugin_state[0] = 0;  // z [m]
   plugin_state[1] = 0;  // v [m/s]
+  plugin_state[2] = 0;  // timesteps that hit MAX_TRIES
 }
 
 static void ff_compute(const mjModel* m, mjData* d, int instance,
@@ -385,7 +461,7 @@ static void ff_advance(const mjModel* m, mjData* d, int instance) {
   }
   mjtNum* state = d->plugin_state + m->plugin_stateadr[instance];
   double z = state[0], v = state[1];
-  integrate(p, press_force(m, d, id), m->opt.timestep, &z, &v);
+  state[2] += integrate(p, press_force(m, d, id), m->opt.timestep, &z, &v);
   state[0] = z;
   state[1] = v;
 }
