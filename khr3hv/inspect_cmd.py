@@ -6,7 +6,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,24 +21,87 @@ class InspectError(ValueError):
     pass
 
 
+# why a file that looks like a recording may not be readable
+_INCOMPLETE = (
+    "not a khr3hv recording, or an incomplete one (truncated, corrupt, or "
+    "from a run that was killed)"
+)
+
+
+def _check_file(path: Path) -> None:
+    if path.is_dir():
+        raise InspectError(
+            f"recording {str(path)!r} is a directory: pass its recording.rrd"
+        )
+    if not path.is_file():
+        raise InspectError(f"recording {str(path)!r} does not exist")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as e:
+        raise InspectError(
+            f"recording {str(path)!r} cannot be read: {e.strerror}"
+        ) from None
+    if not head:
+        raise InspectError(f"recording {str(path)!r} is empty: {_INCOMPLETE}")
+    if not head.startswith(b"RRF"):
+        hint = ""
+        if path.suffix.lower() == ".toml":
+            hint = "; a scenario file runs with `khr3hv run FILE`"
+        raise InspectError(
+            f"{str(path)!r} is not a Rerun recording (.rrd written by "
+            f"`khr3hv run`): it does not start with RRF{hint}"
+        )
+
+
+def _serve(path: Path):
+    """A loopback-only server for `path`, and what it logged while loading it
+    (Rerun reports a file it cannot load, e.g. a CRC failure, only there)."""
+    import rerun.server
+
+    log = tempfile.TemporaryFile()
+    saved = os.dup(2)
+    os.dup2(log.fileno(), 2)
+    try:
+        # loopback only: the server's default host is 0.0.0.0
+        srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(path)]})
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    log.seek(0)
+    text = re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode("utf-8", "replace"))
+    log.close()
+    why = [
+        line.split(": ", 1)[1] if ": " in line else line
+        for line in (x.partition("Failed loading file ")[2] for x in text.splitlines())
+        if line
+    ]
+    return srv, why
+
+
 def read_frame(path: str | Path):
     """The recording as a pandas DataFrame indexed by sim_time (one row per
     logged time; static data in every row)."""
-    import rerun.server
     from datafusion import col
 
     path = Path(path)
-    if not path.is_file():
-        raise InspectError(f"recording {str(path)!r} does not exist")
-    # loopback only: the server's default host is 0.0.0.0
-    srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(path)]})
+    _check_file(path)
+    srv, why = _serve(path)
     try:
         client = srv.client()
         ds = client.get_dataset("runs")
-        df = ds.reader(index="sim_time")
-        # the 3-D scene is not needed for the metrics: leave its columns out
-        keep = [n for n in df.schema().names if not n.startswith("/world")]
-        return df.select(*[col(n) for n in keep]).to_pandas()
+        try:
+            df = ds.reader(index="sim_time")
+            # the 3-D scene is not needed for the metrics: leave its columns out
+            keep = [n for n in df.schema().names if not n.startswith("/world")]
+            return df.select(*[col(n) for n in keep]).to_pandas()
+        except Exception as e:  # the reader's errors have no common type
+            reason = "; ".join(why) or str(e).strip().splitlines()[0][:160]
+            if "Index 'sim_time' does not exist" in reason:
+                reason = "no sim_time timeline"
+            raise InspectError(
+                f"recording {str(path)!r} cannot be read ({reason}): {_INCOMPLETE}"
+            ) from None
     finally:
         srv.shutdown()
 
@@ -43,7 +109,7 @@ def read_frame(path: str | Path):
 def _col(df, entity: str, comp: str = "Scalars:scalars"):
     name = f"/{entity}:{comp}"
     if name not in df.columns:
-        raise InspectError(f"recording has no {entity!r} ({name}): not a khr3hv run?")
+        raise InspectError(f"recording has no {entity!r} ({name}): {_INCOMPLETE}")
     return df[name]
 
 
@@ -51,11 +117,22 @@ def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
     """Per-tick arrays (as recording.Recorder.arrays names them), and the
     scenario, from a recording's frame."""
     sc_col = _col(df, "scenario", "TextDocument:text")
-    scenario = json.loads(next(v for v in sc_col if v is not None)[0])
-    period = float(scenario["adc"]["period"])
+    try:
+        scenario = json.loads(next(v for v in sc_col if v is not None)[0])
+        period = float(scenario["adc"]["period"])
+    except (StopIteration, TypeError, KeyError, IndexError, ValueError):
+        raise InspectError(
+            f"recording's scenario is missing or unreadable: {_INCOMPLETE}"
+        ) from None
+    if not (math.isfinite(period) and period > 0):
+        raise InspectError(
+            f"recording's scenario has adc.period = {period!r}: {_INCOMPLETE}"
+        )
     # ticks: rows where the per-tick series are present
     ref = _col(df, "torso/pos")
     rows = ref.notna().to_numpy()
+    if not rows.any():
+        raise InspectError(f"recording holds no ticks: {_INCOMPLETE}")
     tick = df[rows]
     ns = tick["sim_time"].to_numpy().astype("timedelta64[ns]").astype(np.int64)
     k = np.rint(ns * 1e-9 / period).astype(np.int64)
@@ -111,7 +188,10 @@ def summarize(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict]:
     from khr3hv.scenario import summary_from_metrics
 
     df = read_frame(path)
-    a, scenario = arrays(df)
+    try:
+        a, scenario = arrays(df)
+    except InspectError as e:
+        raise InspectError(f"{str(path)!r}: {e}") from None
     period = float(scenario["adc"]["period"])
     m = metrics(a, v_ref=scenario.pop("_v_ref"), period=period)
     s = {"scenario": scenario, **summary_from_metrics(m)}

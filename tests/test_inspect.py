@@ -4,6 +4,7 @@ summary.json of the same run."""
 import json
 import socket
 
+import numpy as np
 import pytest
 
 from khr3hv.cli import main
@@ -145,3 +146,44 @@ def test_round_trip_of_a_fall(tmp_path):
     s, _, _ = summarize(out / "recording.rrd")
     for k in KEYS:
         assert s[k] == ref[k], k
+
+
+def _bad_files(rec, tmp_path):
+    good = rec.read_bytes()
+    n = len(good)
+    crc = bytearray(good)
+    for i in range(int(n * 0.97), int(n * 0.97) + 16):
+        crc[i] ^= 0x5A
+    files = {
+        "empty.rrd": b"",
+        "random.rrd": bytes(np.random.default_rng(1).integers(0, 256, 5000, np.uint8)),
+        "crc.rrd": bytes(crc),
+        "header_only.rrd": good[:100],
+        # a run killed part way: a prefix of its recording
+        "partial_2.rrd": good[: n // 50],
+        "partial_30.rrd": good[: n * 3 // 10],
+        "partial_60.rrd": good[: n * 6 // 10],
+        "text.rrd": b"time,force\n0,1\n",
+        "scenario.toml": b"[run]\nduration = 1.0\n",
+    }
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    return [tmp_path / name for name in files]
+
+
+def test_unreadable_recordings_exit_2_with_one_line(run_dir, tmp_path, capfd):
+    for path in [*_bad_files(run_dir / "recording.rrd", tmp_path), tmp_path]:
+        assert main(["inspect", str(path)]) == 2, path.name
+        err = capfd.readouterr().err.strip()
+        assert err.startswith("khr3hv inspect: error: "), err
+        assert "\n" not in err and "Traceback" not in err, err
+        assert path.name in err
+    # the reasons, for the kinds that have a distinct one
+    main(["inspect", str(tmp_path / "empty.rrd")])
+    assert "is empty" in capfd.readouterr().err
+    main(["inspect", str(tmp_path / "scenario.toml")])
+    assert "khr3hv run FILE" in capfd.readouterr().err
+    main(["inspect", str(tmp_path / "text.rrd")])
+    assert "not a Rerun recording" in capfd.readouterr().err
+    main(["inspect", str(tmp_path / "crc.rrd")])
+    assert "cannot be read" in capfd.readouterr().err
