@@ -137,6 +137,12 @@ def load_toml(path: str | Path) -> dict:
             d = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path.name}: malformed TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(
+            f"{path.name}: not UTF-8 text (byte {e.start}); a TOML file must be UTF-8"
+        ) from None
+    except OSError as e:
+        raise ScenarioError(f"scenario file {str(path)!r}: {e.strerror}") from None
     extra = sorted(set(d) - set(SECTIONS))
     if extra:
         raise ScenarioError(
@@ -487,8 +493,32 @@ def _replaceable(out: Path) -> None:
         )
 
 
+def check_out_path(out: Path, option: str = "--out") -> None:
+    """Refuse, before any work, an output directory that cannot be created:
+    a NUL byte in it, an existing parent that is not a directory, or one we
+    may not write into."""
+    s = str(out)
+    if "\0" in s:
+        raise ScenarioError(f"{option} {s!r}: a path must not contain a NUL byte")
+    try:
+        parent = out.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise ScenarioError(
+                f"{option} {s!r}: {str(parent)!r} is a file, not a directory"
+            )
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ScenarioError(
+                f"{option} {s!r}: cannot create it, {str(parent)!r} is not writable"
+            )
+    except OSError as e:
+        raise ScenarioError(f"{option} {s!r}: {e.strerror}") from None
+
+
 def _target_dir(args, name: str) -> Path:
     out = Path(args.out) if args.out else Path("runs") / name
+    check_out_path(out, "--out" if args.out else "output directory")
     if out.is_symlink() or out.exists():
         if not args.force:
             raise ScenarioError(
@@ -640,6 +670,15 @@ def handle(args: argparse.Namespace) -> int:
         )
     except ScenarioError as e:
         print(f"khr3hv run: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        # e.g. a read-only file system; execute removed its temporary directory
+        where = f" ({e.filename})" if e.filename else ""
+        print(
+            f"khr3hv run: error: cannot write the output {str(out)!r}: "
+            f"{e.strerror or e}{where}",
+            file=sys.stderr,
+        )
         return 2
     print(format_table(s))
     print(f"  wrote {out}/: {', '.join(s['files'])}")

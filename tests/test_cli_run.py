@@ -2,6 +2,7 @@
 
 import json
 import math
+import os
 
 import pytest
 
@@ -234,3 +235,67 @@ def test_progress_line_and_tty():
         "100%  t =   1.00 s\n"
     )
     assert not math.isnan(p.total)
+
+
+def _one_line_error(capsys, *needles, last=False):
+    err = capsys.readouterr().err.strip()
+    if last:  # after the run's header line
+        err = err.splitlines()[-1]
+    assert err.startswith("khr3hv run: error: ") and "\n" not in err, err
+    for n in needles:
+        assert n in err, err
+    return err
+
+
+RUN = ["run", "--duration", "0.1", "--no-rerun", "--no-plots", "--quiet"]
+
+
+def test_out_under_a_file_or_with_nul_refused(tmp_path, capsys):
+    (tmp_path / "afile").write_text("mine")
+    assert main([*RUN, "--out", str(tmp_path / "afile" / "run")]) == 2
+    _one_line_error(capsys, "is a file, not a directory")
+    assert main([*RUN, "--out", str(tmp_path / "a\0b")]) == 2
+    _one_line_error(capsys, "NUL byte")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
+def test_out_in_a_read_only_directory_refused(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert main([*RUN, "--out", str(ro / "run")]) == 2
+        _one_line_error(capsys, "is not writable")
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o755)
+
+
+def test_write_failure_is_an_error_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    # what a read-only file system does to a root run that passed the checks
+    from khr3hv import plots
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "feet.png"))
+
+    monkeypatch.setattr(plots, "plot_run", denied)
+    argv = ["run", "--duration", "0.1", "--no-rerun", "--quiet"]
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "cannot write the output", "Permission denied", last=True)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_non_utf8_scenario_refused(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_bytes(b'name = "caf\xe9"\n')
+    assert main(["run", str(p), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "s.toml: not UTF-8 text (byte 11)")
+    assert not (tmp_path / "o").exists()
+
+
+def test_tiny_duration_refused(tmp_path, capsys):
+    assert main([*RUN[:1], "--duration", "1e-6", "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, "--duration = 1e-06")
+    assert list(tmp_path.iterdir()) == []
