@@ -109,6 +109,12 @@ def load_spec(path: str | Path) -> Plan:
         raise SpecError(f"spec file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as e:
         raise SpecError(f"{path.name}: malformed TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SpecError(
+            f"{path.name}: not UTF-8 text (byte {e.start}); a TOML file must be UTF-8"
+        ) from None
+    except OSError as e:
+        raise SpecError(f"spec file {str(path)!r}: {e.strerror}") from None
     return plan(raw, base_dir=path.parent)
 
 
@@ -609,9 +615,30 @@ def chunk_path(out: Path, i: int) -> Path:
     return out / CHUNK_DIR / f"chunk-{i:06d}.parquet"
 
 
+def check_out(out: Path) -> None:
+    """Refuse an --out that cannot be a sweep directory: a NUL byte in it, a
+    file, under a file, or in a directory we may not write into."""
+    s = str(out)
+    if "\0" in s:
+        raise SpecError(f"--out {s!r}: a path must not contain a NUL byte")
+    try:
+        if out.exists() and not out.is_dir():
+            raise SpecError(f"--out {s!r} is a file, not a directory")
+        parent = out
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise SpecError(f"--out {s!r}: {str(parent)!r} is a file, not a directory")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise SpecError(f"--out {s!r}: {str(parent)!r} is not writable")
+    except OSError as e:
+        raise SpecError(f"--out {s!r}: {e.strerror}") from None
+
+
 def prepare_dir(out: Path, p: Plan, spec_text: str) -> None:
     """Create DIR for this spec, or accept it if it holds the same spec;
     refuse a DIR with another spec or with files that are not a sweep's."""
+    check_out(out)
     man = out / MANIFEST
     if man.exists():
         try:
@@ -987,6 +1014,14 @@ def _cmd_sweep(args) -> int:
         )
     except SpecError as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        # e.g. a read-only file system; finished chunks stay in --out
+        where = f" ({e.filename})" if e.filename else ""
+        print(
+            f"error: cannot write --out {str(args.out)!r}: {e.strerror or e}{where}",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print(

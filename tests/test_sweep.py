@@ -357,3 +357,70 @@ def test_ray_backend_same_table(finished, tmp_path):
         ray.shutdown()
     assert same_table(res["episodes"], pq.read_table(ref_out / sweep.EPISODES_FILE))
     assert same_table(res["summary"], pq.read_table(ref_out / "summary.parquet"))
+
+
+TINY = "[base]\nduration = 0.1\n"
+
+
+def _sweep_error(capsys, *needles):
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err, err
+    for n in needles:
+        assert n in err, err
+
+
+def test_out_a_file_or_under_one_refused(tmp_path, capsys):
+    from khr3hv import cli
+
+    spec = write(tmp_path, TINY)
+    f = tmp_path / "afile"
+    f.write_text("mine")
+    assert cli.main(["sweep", str(spec), "--out", str(f), "--quiet"]) == 2
+    _sweep_error(capsys, "is a file, not a directory")
+    assert cli.main(["sweep", str(spec), "--out", str(f / "sub"), "--quiet"]) == 2
+    _sweep_error(capsys, "afile' is a file")
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "a\0b")]) == 2
+    _sweep_error(capsys, "NUL byte")
+    assert f.read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "spec.toml"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
+def test_out_in_a_read_only_directory_refused(tmp_path, capsys):
+    from khr3hv import cli
+
+    spec = write(tmp_path, TINY)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        assert cli.main(["sweep", str(spec), "--out", str(ro / "o"), "--quiet"]) == 2
+        _sweep_error(capsys, "is not writable")
+        assert cli.main(["sweep", str(spec), "--out", str(ro), "--quiet"]) == 2
+        _sweep_error(capsys, "is not writable")
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o755)
+
+
+def test_write_failure_is_an_error(tmp_path, monkeypatch, capsys):
+    # a read-only file system, which root meets too
+    from khr3hv import cli
+
+    def denied(path, write):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(sweep, "atomic_write", denied)
+    spec = write(tmp_path, TINY)
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    _sweep_error(capsys, "cannot write --out", "Permission denied")
+
+
+def test_non_utf8_spec_refused(tmp_path, capsys):
+    from khr3hv import cli
+
+    spec = tmp_path / "spec.toml"
+    spec.write_bytes(b"[base]\nduration = 0.1 # \xff\n")
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    _sweep_error(capsys, "spec.toml: not UTF-8 text (byte 24)")
+    assert not (tmp_path / "o").exists()
