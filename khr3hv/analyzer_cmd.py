@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -72,9 +73,57 @@ def _err(msg: str) -> int:
     return 2
 
 
-def _new(path: str | None, what: str) -> None:
-    if path and Path(path).exists():
-        raise FileExistsError(f"{what} {path!r} already exists; choose a new name")
+def _new(path: str | None, what: str, image: bool = False) -> None:
+    """Refuse, before anything is written, an output file that exists or
+    cannot be created (and for a plot, a suffix matplotlib cannot write)."""
+    if not path:
+        return
+    if "\0" in path:
+        raise ValueError(f"{what} {path!r}: a path must not contain a NUL byte")
+    p = Path(path)
+    if image:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        kinds = sorted(FigureCanvasAgg.get_supported_filetypes())
+        ext = p.suffix.lower().lstrip(".")
+        if ext and ext not in kinds:
+            raise ValueError(
+                f"{what} {path!r}: unknown image type {p.suffix!r}; allowed "
+                f"suffixes: {', '.join('.' + k for k in kinds)}"
+            )
+    try:
+        if p.exists() or p.is_symlink():
+            raise FileExistsError(f"{what} {path!r} already exists; choose a new name")
+        parent = p.parent
+        if not parent.is_dir():
+            why = "is a file" if parent.exists() else "does not exist"
+            raise ValueError(f"{what} {path!r}: directory {str(parent)!r} {why}")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ValueError(
+                f"{what} {path!r}: directory {str(parent)!r} is not writable"
+            )
+    except OSError as e:
+        if isinstance(e, FileExistsError):
+            raise
+        raise ValueError(f"{what} {path!r}: {e.strerror}") from None
+
+
+def _write_all(writers) -> int | None:
+    """Run (path, write) in order; on an OSError remove the files written so
+    far (all new: _new checked) and return the error's exit status."""
+    done = []
+    try:
+        for path, write in writers:
+            write()
+            done.append(path)
+    except OSError as e:
+        if not isinstance(e, FileExistsError):
+            done.append(path)  # possibly created, empty or partial, by write
+        for d in done:
+            Path(d).unlink(missing_ok=True)
+        where = e.filename or path
+        return _err(f"cannot write {where!r}: {e.strerror or e}; nothing written")
+    return None
 
 
 def sensor_params(spec: str | None):
@@ -168,7 +217,7 @@ def _analyze(args) -> int:
     from khr3hv import analyzer
 
     try:
-        _new(args.plot, "plot file")
+        _new(args.plot, "plot file", image=True)
         _new(args.json, "summary file")
         params = sensor_params(args.sensor)
         items = []
@@ -197,11 +246,20 @@ def _analyze(args) -> int:
                 f"{m.get('mean_step_s'):.4g}, mean_transit_delay_s "
                 f"{m.get('mean_transit_delay_s'):.4g})"
             )
-    if args.json:
+
+    def write_json():
         with open(args.json, "x") as f:
             json.dump(out, f, indent=1, default=float)
+
+    writers = []
+    if args.json:
+        writers.append((args.json, write_json))
     if args.plot:
-        analyzer.plot(items, args.plot)
+        writers.append((args.plot, lambda: analyzer.plot(items, args.plot)))
+    failed = _write_all(writers)
+    if failed is not None:
+        return failed
+    if args.plot:
         print(f"plot: {args.plot}")
     return 0
 
@@ -210,8 +268,9 @@ def _fit(args) -> int:
     from khr3hv import fit
 
     try:
-        for p, what in ((args.out, "preset"), (args.plot, "plot"), (args.json, "json")):
-            _new(p, f"{what} file")
+        _new(args.out, "preset file")
+        _new(args.plot, "plot file", image=True)
+        _new(args.json, "json file")
         base = sensor_params(args.sensor)
         data = fit.load_data(args.data)
         free = tuple(s.strip() for s in args.free.split(",")) if args.free else None
@@ -226,24 +285,15 @@ def _fit(args) -> int:
             f"the fit is not determined ({bad}); nothing written: give data "
             "that constrains every free field, or fewer --free fields"
         )
-    if args.out:
-        fit.write_sensor_toml(
-            res.params,
-            args.out,
-            [
-                f"khr3hv fit of {Path(args.data).name} ({res.kind}): "
-                + ", ".join(
-                    f"{k} = {res.values[k]:.5g} +- {res.stderr[k]:.2g}"
-                    for k in res.free
-                ),
-                f"residual rms {res.rms * 1e3:.3f} mV; ks, geometry, circuit fixed",
-            ],
-        )
-        print(f"preset: {args.out}")
-    if args.plot:
-        fit.plot(res, data, args.plot)
-        print(f"plot: {args.plot}")
-    if args.json:
+    comments = [
+        f"khr3hv fit of {Path(args.data).name} ({res.kind}): "
+        + ", ".join(
+            f"{k} = {res.values[k]:.5g} +- {res.stderr[k]:.2g}" for k in res.free
+        ),
+        f"residual rms {res.rms * 1e3:.3f} mV; ks, geometry, circuit fixed",
+    ]
+
+    def write_json():
         with open(args.json, "x") as f:
             json.dump(
                 {
@@ -257,4 +307,21 @@ def _fit(args) -> int:
                 f,
                 indent=1,
             )
+
+    writers = []
+    if args.out:
+        writers.append(
+            (args.out, lambda: fit.write_sensor_toml(res.params, args.out, comments))
+        )
+    if args.plot:
+        writers.append((args.plot, lambda: fit.plot(res, data, args.plot)))
+    if args.json:
+        writers.append((args.json, write_json))
+    failed = _write_all(writers)
+    if failed is not None:
+        return failed
+    if args.out:
+        print(f"preset: {args.out}")
+    if args.plot:
+        print(f"plot: {args.plot}")
     return 0

@@ -439,3 +439,79 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
     both = json.loads(out.read_text())
     assert both["recording.rrd"] == pytest.approx(both["trace.npz"], nan_ok=True)
     assert both["recording.rrd"]["steps"] == s["steps"]
+
+
+WALK = str(EXAMPLES / "analyzer_walk_synthetic.csv")
+
+
+def _analyze_error(capsys, *needles):
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err, err
+    for n in needles:
+        assert n in err, err
+
+
+def test_analyze_refuses_unwritable_outputs_before_writing(tmp_path, capsys):
+    from khr3hv import cli
+
+    (tmp_path / "afile").write_text("mine")
+    cases = [
+        (["--plot", str(tmp_path / "x.txt")], "unknown image type '.txt'"),
+        (["--plot", str(tmp_path / "afile" / "x.png")], "afile' is a file"),
+        (["--json", str(tmp_path / "nodir" / "s.json")], "does not exist"),
+        (["--json", str(tmp_path / "a\0b")], "NUL byte"),
+        # a good --json does not get written when --plot is bad
+        (
+            ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "x.txt")],
+            ".txt",
+        ),
+    ]
+    for opts, needle in cases:
+        assert cli.main(["analyze", WALK, *opts]) == 2, opts
+        _analyze_error(capsys, needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+    assert (tmp_path / "afile").read_text() == "mine"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
+def test_analyze_refuses_a_read_only_directory(tmp_path, capsys):
+    from khr3hv import cli
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        for opt in ("--plot", "--json"):
+            assert cli.main(["analyze", WALK, opt, str(ro / "x.png")]) == 2
+            _analyze_error(capsys, "is not writable")
+        assert list(ro.iterdir()) == []
+    finally:
+        ro.chmod(0o755)
+
+
+def test_analyze_write_failure_removes_what_it_wrote(tmp_path, monkeypatch, capsys):
+    # a read-only file system, which root meets too: the plot fails after
+    # the summary was written
+    from khr3hv import cli
+
+    def denied(items, path):
+        open(path, "xb").close()  # as savefig leaves it
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(analyzer, "plot", denied)
+    argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
+    assert cli.main(["analyze", WALK, *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "cannot write" in err and "Permission denied" in err and "p.png" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fit_refuses_an_unknown_plot_suffix(tmp_path, capsys):
+    from khr3hv import cli
+
+    data = str(EXAMPLES / "fit_static_synthetic.csv")
+    out = tmp_path / "p.toml"
+    argv = ["fit", data, "--out", str(out), "--plot", str(tmp_path / "f.txt")]
+    assert cli.main(argv) == 2
+    _analyze_error(capsys, "unknown image type '.txt'")
+    assert list(tmp_path.iterdir()) == []
