@@ -265,6 +265,15 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
     text = json.dumps(canonical, sort_keys=True, separators=(",", ":"))
     sha = hashlib.sha256(text.encode()).hexdigest()
 
+    # sized from the axis lengths first: the product itself can outgrow memory
+    npoints = math.prod(len(v) for _, v in grid) * (n_random if ranges else 1)
+    if npoints * per > MAX_EPISODES:
+        raise SpecError(
+            f"{npoints} points ({' x '.join(str(len(v)) for _, v in grid) or '1'}"
+            f" grid{f' x random.n = {n_random}' if ranges else ''}) x "
+            f"episodes_per_point = {per} is {npoints * per} episodes: must be "
+            f"<= {MAX_EPISODES}"
+        )
     # points: grid product (spec order, last field fastest) x random draws
     combos = [
         dict(zip([p for p, _ in grid], c, strict=True))
@@ -274,12 +283,6 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
         rng = np.random.default_rng(rseed)
         draws = [{p: _draw(rng, r) for p, r in ranges} for _ in range(n_random)]
         combos = [{**g, **d} for g in combos for d in draws]
-    npoints = len(combos)
-    if npoints * per > MAX_EPISODES:
-        raise SpecError(
-            f"{npoints} points x episodes_per_point = {per} is "
-            f"{npoints * per} episodes: must be <= {MAX_EPISODES}"
-        )
     params = paths
     episodes: list[Episode] = []
     durations = []

@@ -424,3 +424,14 @@ def test_non_utf8_spec_refused(tmp_path, capsys):
     assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
     _sweep_error(capsys, "spec.toml: not UTF-8 text (byte 24)")
     assert not (tmp_path / "o").exists()
+
+
+def test_huge_grid_refused_before_it_is_built():
+    # 1e10 points: building them first took 38 s and then ran out of memory
+    fields = ["seed", "controller.v_ref", "perturb_xy", "perturb_yaw", "adc.noise"]
+    fields += ["duration", "sensor.pi", "sensor.r0", "sensor.rm", "adc.bits"]
+    text = "[grid]\n" + "".join(f"{f} = {list(range(1, 11))}\n" for f in fields)
+    t0 = time.perf_counter()
+    with pytest.raises(sweep.SpecError, match=r"10000000000 episodes: must be <= "):
+        plan(text)
+    assert time.perf_counter() - t0 < 5
