@@ -155,21 +155,58 @@ def model_static(params: SensorParams, force) -> np.ndarray:
     return steady_state(params, force)["V_out"]
 
 
+# RK4 steps one evaluation of model_dynamic may take (~3 us each): bounds
+# the work of a fit whose t_s is in the wrong unit or has one huge time
+MAX_MODEL_STEPS = 200_000
+
+
+def model_steps(params: SensorParams, t, force) -> tuple[np.ndarray, float]:
+    """model_dynamic's RK4 steps per sample interval and the rate omega
+    [rad/s] that sets them (stiffness at the largest static deflection plus
+    the damping rate)."""
+    p = params
+    zmax = float(deflection(p, max(float(np.max(force)), 0.0)))
+    omega = math.sqrt((p.ks + 3 * p.kn * zmax * zmax) / p.ms) + p.bs / p.ms
+    dt = np.diff(np.asarray(t, float))
+    return np.maximum(1.0, np.ceil(omega * dt / 0.05)), omega
+
+
+def check_model_work(params: SensorParams, t, force) -> None:
+    """A ValueError naming t_s (and the span allowed) if one evaluation of
+    model_dynamic would take more than MAX_MODEL_STEPS steps."""
+    n, omega = model_steps(params, t, force)
+    total = float(n.sum())
+    if total <= MAX_MODEL_STEPS:
+        return
+    t = np.asarray(t, float)
+    i = int(np.argmax(np.diff(t))) + 1
+    span = MAX_MODEL_STEPS * 0.05 / omega
+    raise ValueError(
+        f"t_s spans {t[-1] - t[0]:.6g} s (largest step t_s[{i}] - t_s[{i - 1}] "
+        f"= {t[i] - t[i - 1]:.6g} s): at the sensor's rate {omega:.4g} rad/s "
+        f"(ms = {params.ms:.4g}, bs = {params.bs:.4g}) the time-series model "
+        f"needs {total:.3g} RK4 steps, above {MAX_MODEL_STEPS}; allowed span "
+        f"of t_s at most {span:.3g} s: give t_s in seconds, or fit a static "
+        "table (force_n,v_out) for slower data"
+    )
+
+
 def model_dynamic(params: SensorParams, t, force) -> np.ndarray:
     """V_out(t) of eq. (1) from rest at t[0], force linear between samples:
     classic RK4 with sub-steps of at most 0.05 / omega (omega from the
-    stiffness at the largest static deflection)."""
+    stiffness at the largest static deflection); at most MAX_MODEL_STEPS
+    of them (ValueError)."""
     t = np.asarray(t, float)
     force = np.asarray(force, float)
     p = params
     ms, bs, ks, kn = p.ms, p.bs, p.ks, p.kn
-    zmax = float(deflection(p, max(force.max(), 0.0)))
-    omega = math.sqrt((ks + 3 * kn * zmax * zmax) / ms) + bs / ms
+    check_model_work(p, t, force)
+    steps, _ = model_steps(p, t, force)
     z = np.zeros(len(t))
     zi = vi = 0.0
     for i in range(1, len(t)):
         dt = t[i] - t[i - 1]
-        n = max(1, math.ceil(omega * dt / 0.05))
+        n = int(steps[i - 1])
         h = dt / n
         f0, df = force[i - 1], (force[i] - force[i - 1]) / n
         for k in range(n):
@@ -267,6 +304,8 @@ def fit(
     n, p = len(data.v), len(free)
     if n <= p:
         raise ValueError(f"{n} data points for {p} free fields: need more than {p}")
+    if data.kind == "dynamic":
+        check_model_work(base, data.t, data.force)
     scale = np.array([getattr(base, k) or BOUNDS[k][1] * 1e-3 for k in free])
     lo = np.array([BOUNDS[k][0] for k in free]) / scale
     hi = np.array([BOUNDS[k][1] for k in free]) / scale

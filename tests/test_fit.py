@@ -1,6 +1,7 @@
 """Calibration: the fit recovers known parameters within its uncertainties,
 identifiability is reported, presets round-trip through TOML."""
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -182,3 +183,45 @@ def test_cli_fit_writes_preset_and_plot(tmp_path, capsys):
         cli.main(["fit", str(EXAMPLES / "fit_static_synthetic.csv"), "--out", str(out)])
         == 2
     )  # never overwrites
+
+
+def _time_series_with(tmp_path, name, t_of):
+    src = (EXAMPLES / "fit_dynamic_synthetic.csv").read_text().splitlines()
+    rows = [s for s in src if s and s[0].isdigit()]
+    out = ["t_s,force_n,v_out"]
+    for i, r in enumerate(rows):
+        t, f, v = r.split(",")
+        out.append(f"{t_of(i, float(t)):.9g},{f},{v}")
+    p = tmp_path / name
+    p.write_text("\n".join(out) + "\n")
+    return p
+
+
+@pytest.mark.parametrize(
+    ("name", "t_of"),
+    [
+        ("milliseconds.csv", lambda i, t: t * 1e3),  # t_s in ms: 1000 x the work
+        ("one_huge_time.csv", lambda i, t: 9e5 if i == 299 else t),
+    ],
+)
+def test_time_series_work_is_bounded(tmp_path, capsys, name, t_of):
+    from khr3hv import cli
+
+    path = _time_series_with(tmp_path, name, t_of)
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match=r"t_s spans .* allowed span of t_s at most"):
+        fit.fit(fit.load_data(path))
+    out = tmp_path / "p.toml"
+    assert cli.main(["fit", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: t_s spans") and "\n" not in err
+    assert time.perf_counter() - t0 < 10 and not out.exists()
+    with pytest.raises(ValueError, match="RK4 steps"):
+        d = fit.load_data(path)
+        fit.model_dynamic(SensorParams(), d.t, d.force)
+
+
+def test_time_series_of_the_example_is_well_inside_the_bound():
+    d = fit.load_data(EXAMPLES / "fit_dynamic_synthetic.csv")
+    n, _ = fit.model_steps(SensorParams(), d.t, d.force)
+    assert n.sum() * 10 < fit.MAX_MODEL_STEPS
