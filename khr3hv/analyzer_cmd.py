@@ -109,18 +109,21 @@ def _new(path: str | None, what: str, image: bool = False) -> None:
 
 
 def _write_all(writers) -> int | None:
-    """Run (path, write) in order; on an OSError remove the files written so
-    far (all new: _new checked) and return the error's exit status."""
+    """Run (path, write) in order; on an OSError (or Ctrl-C, re-raised)
+    remove the files written so far (all new: _new checked) and return the
+    error's exit status."""
     done = []
     try:
         for path, write in writers:
             write()
             done.append(path)
-    except OSError as e:
+    except BaseException as e:
         if not isinstance(e, FileExistsError):
             done.append(path)  # possibly created, empty or partial, by write
         for d in done:
             Path(d).unlink(missing_ok=True)
+        if not isinstance(e, OSError):
+            raise
         where = e.filename or path
         return _err(f"cannot write {where!r}: {e.strerror or e}; nothing written")
     return None

@@ -515,3 +515,16 @@ def test_fit_refuses_an_unknown_plot_suffix(tmp_path, capsys):
     assert cli.main(argv) == 2
     _analyze_error(capsys, "unknown image type '.txt'")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_analyze_interrupted_while_writing_leaves_nothing(tmp_path, monkeypatch):
+    from khr3hv import cli
+
+    def interrupted(items, path):
+        open(path, "xb").close()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(analyzer, "plot", interrupted)
+    argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
+    assert cli.main(["analyze", WALK, *argv]) == 130
+    assert list(tmp_path.iterdir()) == []
