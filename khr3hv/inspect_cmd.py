@@ -205,8 +205,16 @@ def handle(args: argparse.Namespace) -> int:
 
     try:
         if args.plots:
-            pdir = Path(args.plots)
             from khr3hv.plots import FILES
+            from khr3hv.scenario import ScenarioError, check_out_path
+
+            try:
+                check_out_path(Path(args.plots), "--plots")
+            except ScenarioError as e:
+                raise InspectError(str(e)) from None
+            pdir = Path(args.plots)
+            if pdir.exists() and not pdir.is_dir():
+                raise InspectError(f"--plots {str(pdir)!r} is a file, not a directory")
 
             clash = [f for f in FILES if (pdir / f).exists()]
             if clash and not args.force:
@@ -229,9 +237,19 @@ def handle(args: argparse.Namespace) -> int:
     if args.plots:
         from khr3hv.plots import plot_run
 
-        pdir.mkdir(parents=True, exist_ok=True)
         v_ref = float(scenario.get("controller", {}).get("v_ref", math.nan))
-        for p in plot_run(a, pdir, v_ref=v_ref, title=scenario.get("name", "")):
+        try:
+            pdir.mkdir(parents=True, exist_ok=True)
+            paths = plot_run(a, pdir, v_ref=v_ref, title=scenario.get("name", ""))
+        except OSError as e:
+            where = f" ({e.filename})" if e.filename else ""
+            print(
+                f"khr3hv inspect: error: cannot write --plots {str(pdir)!r}: "
+                f"{e.strerror or e}{where}",
+                file=sys.stderr,
+            )
+            return 2
+        for p in paths:
             print(f"  wrote {p}")
     return 0
 

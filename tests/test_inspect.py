@@ -187,3 +187,18 @@ def test_unreadable_recordings_exit_2_with_one_line(run_dir, tmp_path, capfd):
     assert "not a Rerun recording" in capfd.readouterr().err
     main(["inspect", str(tmp_path / "crc.rrd")])
     assert "cannot be read" in capfd.readouterr().err
+
+
+def test_plots_dir_that_cannot_be_written_refused(run_dir, tmp_path, capfd):
+    rec = str(run_dir / "recording.rrd")
+    (tmp_path / "afile").write_text("mine")
+    for bad, needle in (
+        (tmp_path / "afile", "is a file, not a directory"),
+        (tmp_path / "afile" / "plots", "is a file, not a directory"),
+        (tmp_path / "a\0b", "NUL byte"),
+    ):
+        assert main(["inspect", rec, "--plots", str(bad)]) == 2
+        err = capfd.readouterr().err.strip()
+        assert err.startswith("khr3hv inspect: error: --plots") and needle in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+    assert (tmp_path / "afile").read_text() == "mine"
