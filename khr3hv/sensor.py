@@ -111,12 +111,13 @@ class SensorParams:
                 f"{OMEGA_MAX:g} rad/s: 'ms' >= {k / OMEGA_MAX**2:.6g}, or with "
                 f"this ms {other}"
             )
-        bmin = 2 * ZETA_MIN * math.sqrt(self.ms * k)
+        root = math.sqrt(self.ms) * math.sqrt(k)  # not sqrt(ms k): no overflow
+        bmin = 2 * ZETA_MIN * root
         if not self.bs >= bmin:
             raise ValueError(
                 f"sensor field 'bs' = {self.bs!r} gives a damping ratio "
                 f"bs / (2 sqrt(ms (ks + 3 kn z^2))) of "
-                f"{self.bs / (2 * math.sqrt(self.ms * k)):.6g} at {F_REF:g} N; "
+                f"{self.bs / (2 * root):.6g} at {F_REF:g} N; "
                 f"allowed at least {ZETA_MIN:g}: with these ms, ks, kn the "
                 f"allowed range of 'bs' is [{bmin:.6g}, inf)"
             )

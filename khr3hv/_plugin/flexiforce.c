@@ -126,14 +126,15 @@ static int check_dynamics(const Params* p, char* err, int errsz) {
              k / (OMEGA_MAX * OMEGA_MAX), other);
     return -1;
   }
-  double bmin = 2 * ZETA_MIN * sqrt(p->ms * k);
+  double root = sqrt(p->ms) * sqrt(k);  // not sqrt(ms k): no overflow
+  double bmin = 2 * ZETA_MIN * root;
   if (!(p->bs >= bmin)) {
     snprintf(err, errsz,
              "khr3hv.flexiforce: key 'bs' = %g gives a damping ratio "
              "bs / (2 sqrt(ms (ks + 3 kn z^2))) of %g at %g N; allowed at "
              "least %g: with these ms, ks, kn the allowed range of 'bs' is "
              "[%g, inf)",
-             p->bs, p->bs / (2 * sqrt(p->ms * k)), F_REF, ZETA_MIN, bmin);
+             p->bs, p->bs / (2 * root), F_REF, ZETA_MIN, bmin);
     return -1;
   }
   return 0;
