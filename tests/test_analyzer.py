@@ -528,3 +528,17 @@ def test_analyze_interrupted_while_writing_leaves_nothing(tmp_path, monkeypatch)
     argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
     assert cli.main(["analyze", WALK, *argv]) == 130
     assert list(tmp_path.iterdir()) == []
+
+
+def test_analyze_refuses_a_directory_we_may_not_write(tmp_path, monkeypatch, capsys):
+    # the read-only case as root sees it: os.access says no
+    from khr3hv import cli
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m: real(p, m) and str(p) != str(ro))
+    for opt, name in (("--plot", "x.png"), ("--json", "s.json")):
+        assert cli.main(["analyze", WALK, opt, str(ro / name)]) == 2
+        _analyze_error(capsys, "is not writable")
+    assert list(ro.iterdir()) == []

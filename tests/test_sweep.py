@@ -435,3 +435,18 @@ def test_huge_grid_refused_before_it_is_built():
     with pytest.raises(sweep.SpecError, match=r"10000000000 episodes: must be <= "):
         plan(text)
     assert time.perf_counter() - t0 < 5
+
+
+def test_out_in_a_directory_we_may_not_write_refused(tmp_path, monkeypatch, capsys):
+    # the read-only case as root sees it: os.access says no
+    from khr3hv import cli
+
+    spec = write(tmp_path, TINY)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, m: real(p, m) and str(p) != str(ro))
+    for out in (ro, ro / "o"):
+        assert cli.main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 2
+        _sweep_error(capsys, "is not writable")
+    assert list(ro.iterdir()) == []
