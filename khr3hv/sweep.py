@@ -1004,6 +1004,7 @@ def _cmd_sweep(args) -> int:
         print("error: --address needs --backend ray", file=sys.stderr)
         return 2
     try:
+        check_out(Path(args.out))  # before a large spec is expanded
         p = load_spec(args.spec)
         text = Path(args.spec).read_text()
         res = run_sweep(
