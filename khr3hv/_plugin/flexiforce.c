@@ -6,9 +6,10 @@
 //   R = R0 (1 + pi sigma),  V_sensor = I R                             (3)
 //
 // f_press is the contact load through the film (see press_force). The state
-// (z, v) lives in plugin_state and is advanced in `advance` by an exponential integrator that
-// is exact for the linearised system with the force held over the step, in
-// adaptive sub-steps (step doubling) that resolve the cubic term.
+// (z, v) lives in plugin_state and is advanced in `advance` by an exponential
+// integrator that is exact for the linearised system with the force held over
+// the step, in adaptive sub-steps (step doubling) that resolve the cubic
+// term; check_dynamics keeps their number small.
 
 #include <errno.h>
 #include <math.h>
@@ -328,8 +329,9 @@ static void linear_step(const Params* p, double F, double h, double z,
   *v1 = -Q * a * e0 + (P - Q * half) * v;
 }
 
-// sub-step tries per timestep (about 3 ms of work): parameters that pass
-// check_dynamics stay below it up to F_REF; beyond it bounds the work
+// sub-step tries per timestep (about 3 ms of work): the default sensor
+// stays far below it even at 50 x F_REF; a sensor at the limits of
+// check_dynamics reaches it in a few timesteps per thousand near F_REF
 #define MAX_TRIES 20000
 
 // advance (z, v) over H seconds with the force F held: sub-steps of
