@@ -71,11 +71,13 @@ def _serve(path: Path):
     log.seek(0)
     text = re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode("utf-8", "replace"))
     log.close()
-    why = [
-        line.split(": ", 1)[1] if ": " in line else line
-        for line in (x.partition("Failed loading file ")[2] for x in text.splitlines())
-        if line
-    ]
+    why = []
+    for line in text.splitlines():
+        failed = line.partition("Failed loading file ")[2]
+        if failed:
+            why.append(failed.split(": ", 1)[1] if ": " in failed else failed)
+        elif line.strip():
+            print(line, file=sys.stderr)  # anything else is not ours to hide
     return srv, why
 
 
