@@ -138,12 +138,17 @@ def _terrain_list(config: EpisodeConfig, seeds: Sequence[int]) -> list:
 
 def perturb_root(qpos: np.ndarray, root: int, seed: int, config: EpisodeConfig):
     """The episode seed's initial torso offset and heading, applied in place
-    to one simulation's qpos (root: the free joint's qpos address)."""
+    to one simulation's qpos (root: the free joint's qpos address). The yaw
+    turns the keyframe's orientation about world z; it keeps the keyframe's
+    small settled pitch, so the soles stay flat on the ground."""
     rng = np.random.default_rng([int(seed), 7])
     dx, dy = rng.uniform(-1, 1, 2) * config.perturb_xy
     yaw = rng.uniform(-1, 1) * config.perturb_yaw
     qpos[root : root + 2] += (dx, dy)
-    qpos[root + 3 : root + 7] = (math.cos(yaw / 2), 0, 0, math.sin(yaw / 2))
+    turn = np.array([math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)])
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, turn, np.array(qpos[root + 3 : root + 7], float))
+    qpos[root + 3 : root + 7] = quat
 
 
 def is_fall(torso_z, torso_zz):

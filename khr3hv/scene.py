@@ -89,6 +89,32 @@ def _quad_pads(spec: mujoco.MjSpec, side: str, params: SensorParams) -> None:
         )
 
 
+def _sole_points(spec: mujoco.MjSpec, side: str) -> None:
+    """Sphere points at the bottom of each pad of a foot: what a height field
+    touches (robot.POINT_BIT); a grid per pad, inset by the radius."""
+    sole = spec.body(robot.SOLE_BODIES[side])
+    pads = [g for g in sole.geoms if g.name.startswith(f"{side}_foot_pad")]
+    r = robot.SOLE_POINT_RADIUS
+    for pad in pads:
+        nx, ny = (
+            robot.QUAD_POINTS if pad.name != f"{side}_foot_pad" else robot.SOLE_POINTS
+        )
+        c, h = list(pad.pos), list(pad.size)
+        for i in range(nx):
+            for j in range(ny):
+                x = c[0] - h[0] + r + (2 * h[0] - 2 * r) * i / (nx - 1)
+                y = c[1] - h[1] + r + (2 * h[1] - 2 * r) * j / (ny - 1)
+                g = sole.add_geom(
+                    name=f"{pad.name}_point_{i}_{j}",
+                    type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                    size=[r, 0, 0],
+                    pos=[x, y, c[2] - h[2] + r],
+                )
+                g.contype, g.conaffinity = robot.POINT_BIT, 0
+                g.group, g.density = 3, 0.0
+                g.friction = list(pad.friction)
+
+
 def build_spec(
     *,
     terrain: Terrain | str | os.PathLike | None = None,
@@ -114,6 +140,8 @@ def build_spec(
     else:
         for side in robot.SIDES:
             _quad_pads(spec, side, params)
+    for side in robot.SIDES:
+        _sole_points(spec, side)
     if terrain is not None:
         spec.delete(spec.geom(FLOOR_GEOM))
         terrain.add_to(spec, feet=list(robot.SOLE_BODIES.values()))

@@ -27,11 +27,14 @@ import numpy as np
 # penetration is ~1 um for the robot, so the plate spring sets the sinkage.
 CONTACT_SOLREF = (0.002, 1.0)
 CONTACT_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
-# Height fields: a box pad whose edge lies on a prism boundary gets side
-# contacts (normals along x/y) that squeeze it with tens to hundreds of N at
-# the stiff solref above; 5 ms removes them (docs/terrains.md). The plate
-# spring still sets the sinkage.
-HFIELD_SOLREF = (0.005, 1.0)
+# Height fields meet the soles' sphere points: at 5 ms these settled into an
+# 11 ms limit cycle on the soft presets (damping b = k/10), at 7 and 10 ms
+# they stand still with 0.5-1 um penetration (docs/terrains.md).
+HFIELD_SOLREF = (0.01, 1.0)
+# Which robot geoms meet which ground (contype bits of the robot's geoms):
+# 1 every robot geom, 2 the soles' sphere points, 4 the foot pads.
+BOX_AFFINITY = 1 | 4  # flat pieces: the pads, not the points
+HFIELD_AFFINITY = 1 | 2  # height fields: the points, not the pads
 GROUND_PRIORITY = 1
 # Timestep the plate mass is sized for (implicitfast treats damping
 # implicitly, the spring explicitly: keep omega * dt <= 1/sqrt(2)).
@@ -544,11 +547,12 @@ class _Builder:
             body, name, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=name
         )
         g.solref = list(HFIELD_SOLREF)
+        g.conaffinity = HFIELD_AFFINITY
 
     def _geom(self, body, name, gtype, **kw):
         g = body.add_geom(name=name, type=gtype, **kw)
         g.contype = 0  # ground pieces never collide with each other
-        g.conaffinity = 1
+        g.conaffinity = BOX_AFFINITY
         g.priority = GROUND_PRIORITY
         g.condim = self.condim
         g.friction = list(self.t.friction)

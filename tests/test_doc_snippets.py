@@ -14,13 +14,6 @@ ROOT = Path(__file__).parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SKIP_MARKER = "# not run:"
 TIMEOUT_S = 300
-# Fragments in docs this test cannot mark: (file, a line of the block) ->
-# why. strict: once the block runs, the entry has to go.
-KNOWN_FRAGMENTS = {
-    ("docs/gait.md", "ctrl = ctl.step(v_adc, t)  # every 10 ms"): (
-        "v_adc and t come from a control loop the block leaves out"
-    ),
-}
 
 
 def python_blocks(path: Path) -> list[tuple[int, str]]:
@@ -46,11 +39,7 @@ BLOCKS = [
 
 def _params():
     for name, n, code in BLOCKS:
-        marks = []
-        for (doc, line), why in KNOWN_FRAGMENTS.items():
-            if doc == name and line in code.splitlines():
-                marks.append(pytest.mark.xfail(reason=why, strict=True))
-        yield pytest.param(name, n, code, id=f"{name}:{n}", marks=marks)
+        yield pytest.param(name, n, code, id=f"{name}:{n}")
 
 
 def test_blocks_are_found_and_markers_rare():

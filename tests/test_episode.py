@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from khr3hv import episode
+from khr3hv import episode, robot
 from khr3hv.mcu import ADCConfig
 
 
@@ -217,3 +217,36 @@ def test_fall_definition_thresholds():
     zz = np.array([1.0, 1.0, tilt + 1e-6, tilt - 1e-6])
     np.testing.assert_array_equal(episode.is_fall(z, zz), [False, True, False, True])
     assert not episode.is_fall(robot.STANDING_HEIGHT, 1.0)
+
+
+def test_perturbation_turns_the_keyframe_about_world_z():
+    """The seed's heading composes with the keyframe's settled orientation:
+    the torso keeps its pitch and roll, so the soles start flat on the
+    ground (replacing the quaternion tilted them and, on the rough presets,
+    pushed a sole edge 0.5 mm into the ground and launched the robot)."""
+    import mujoco
+
+    from khr3hv import scene
+
+    m = scene.build_model(terrain="non-smooth-soft")
+    d = mujoco.MjData(m)
+    robot.reset(m, d, "stable")
+    soles = {m.body(b).id for b in robot.SOLE_BODIES.values()}
+    feet = {g for g in range(m.ngeom) if m.geom_bodyid[g] in soles}
+
+    def depth():
+        return max(-c.dist for c in d.contact[: d.ncon] if {c.geom1, c.geom2} & feet)
+
+    key_zaxis = d.xmat[m.body(robot.TORSO_BODY).id].reshape(3, 3)[:, 2].copy()
+    key_depth = depth()  # the keyframe settled on scene.xml's softer floor
+    cfg = episode.EpisodeConfig(perturb_xy=0.002, perturb_yaw=0.02)
+    episode.perturb_root(d.qpos, 0, 0, cfg)
+    mujoco.mj_forward(m, d)
+    zaxis = d.xmat[m.body(robot.TORSO_BODY).id].reshape(3, 3)[:, 2]
+    assert zaxis[2] == pytest.approx(key_zaxis[2], abs=1e-12)  # same tilt
+    assert np.linalg.norm(d.qpos[3:7]) == pytest.approx(1.0)
+    assert depth() < key_depth + 5e-5
+    r = episode.run(
+        episode.EpisodeConfig(terrain="non-smooth-soft", duration=0.3), trace=True
+    )
+    assert abs(r.trace["torso_pos"][-1, 0, 0] - r.trace["torso_pos"][0, 0, 0]) < 1e-3

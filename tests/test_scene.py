@@ -151,21 +151,32 @@ def test_runs_in_batch():
     np.testing.assert_allclose(sensordata[1], d.sensordata, rtol=1e-9)
 
 
-def test_each_foot_has_its_own_ground_spring():
-    """Standing 2 s on smooth-soft: each foot's spring is compressed by its
-    own load / k_g, and the pad reading is steady (< 1 % between 10 ms
-    control samples once settled): no edge or split under the feet."""
-    t = terrains.get("smooth-soft")
+@pytest.mark.parametrize("name", ["smooth-soft", "non-smooth-soft", "non-smooth-hard"])
+def test_each_foot_has_its_own_ground_spring(name):
+    """Standing 2 s: each foot's spring is compressed by its own load / k_g,
+    and the pad reading is steady (< 1 % between 10 ms control samples once
+    settled: after 0.2 s on flat ground, 1 s on bumps): no edge or split
+    under the feet, and on a height field no contact set truncated at
+    MuJoCo's 50 per geom pair."""
+    t = terrains.get(name)
     m = scene.build_model(terrain=t)
     d = mujoco.MjData(m)
     robot.reset(m, d, "stable")
     names = robot.sensor_names()
     samples = []
+    pair_max = 0
     for _ in range(200):
         mujoco.mj_step(m, d, nstep=10)
         samples.append([d.sensor(n).data[0] for n in names])
+        pairs = {}
+        for c in d.contact[: d.ncon]:
+            pairs[c.geom1, c.geom2] = pairs.get((c.geom1, c.geom2), 0) + 1
+        pair_max = max([pair_max, *pairs.values()])
+    assert pair_max < 50
     f = np.array(samples)
-    assert np.all(np.abs(np.diff(f[20:], axis=0)) < 0.01 * f[21:])
+    # settled after 0.2 s on flat ground; a robot on bumps rocks into place
+    start = 20 if t.kind == "flat" else 100
+    assert np.all(np.abs(np.diff(f[start:], axis=0)) < 0.01 * f[start + 1 :])
     for side, load in zip(robot.SIDES, f[-1], strict=True):
         q = d.joint(f"terrain_{robot.SOLE_BODIES[side]}_z").qpos[0]
         assert q == pytest.approx(load / t.stiffness, rel=0.02)

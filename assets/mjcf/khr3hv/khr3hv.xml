@@ -64,8 +64,10 @@
         <default class="sole">
           <geom type="box"/>
         </default>
+        <!-- contype 4: the pad meets flat ground; on a height field the sole
+             is sampled by sphere points instead (khr3hv.scene) -->
         <default class="pad">
-          <geom type="box" group="1" material="pad" friction="1 0.005 0.0001"/>
+          <geom type="box" group="1" material="pad" friction="1 0.005 0.0001" contype="4" conaffinity="1"/>
           <site type="box" group="4" rgba="1 0.5 0 0.3"/>
         </default>
       </default>
