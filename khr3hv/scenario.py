@@ -17,18 +17,24 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
+import glob
 import json
 import math
 import numbers
 import os
 import shutil
 import signal
+import socket
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 from pathlib import Path
 from typing import Any
+
+from khr3hv.cli import did_you_mean
 
 # The [run] fields and their limits: (type, low, high, low included, unit).
 # The one definition: episode.run checks its config and seeds against it too.
@@ -42,6 +48,7 @@ RUN_FIELDS: dict[str, tuple] = {
 }
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 SECTIONS = ("name", "terrain", "sensor", "controller", "adc", "run")
+PADS = ("single", "quad")
 DEFAULTS = {
     "terrain": "smooth-hard",
     "controller": "table2",
@@ -122,18 +129,33 @@ def _unknown(d: dict, allowed, section: str, where: str) -> None:
     extra = sorted(set(d) - set(allowed))
     if extra:
         raise ScenarioError(
-            f"{where}[{section}] unknown field {extra[0]!r}; allowed: "
+            f"{where}[{section}] unknown field {extra[0]!r}"
+            f"{did_you_mean(extra[0], allowed)}; allowed: "
             f"{', '.join(sorted(allowed))}"
         )
+
+
+# top-level keys of a sweep spec (khr3hv.sweep.TOP_KEYS) that a scenario lacks
+_SWEEP_KEYS = ("grid", "random", "base", "episodes_per_point", "chunk_size")
 
 
 def load_toml(path: str | Path) -> dict:
     """The raw tables of a scenario TOML file (checked for unknown sections)."""
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(
+            f"scenario file {str(path)!r} is a directory: pass a scenario .toml file"
+        )
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
     try:
         with open(path, "rb") as f:
+            if f.read(3) == b"RRF":
+                raise ScenarioError(
+                    f"{str(path)!r} is a Rerun recording, not a scenario file: "
+                    "read it with `khr3hv inspect FILE`"
+                )
+            f.seek(0)
             d = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path.name}: malformed TOML: {e}") from None
@@ -145,8 +167,15 @@ def load_toml(path: str | Path) -> dict:
         raise ScenarioError(f"scenario file {str(path)!r}: {e.strerror}") from None
     extra = sorted(set(d) - set(SECTIONS))
     if extra:
+        if set(d) & set(_SWEEP_KEYS):
+            raise ScenarioError(
+                f"{path.name}: a sweep spec, not a scenario file (it has "
+                f"{sorted(set(d) & set(_SWEEP_KEYS))[0]!r}): run it with "
+                "`khr3hv sweep FILE --out DIR`"
+            )
         raise ScenarioError(
-            f"{path.name}: unknown field {extra[0]!r}; allowed: {', '.join(SECTIONS)}"
+            f"{path.name}: unknown field {extra[0]!r}"
+            f"{did_you_mean(extra[0], SECTIONS)}; allowed: {', '.join(SECTIONS)}"
         )
     d["_dir"] = str(path.parent)
     d["_file"] = path.name
@@ -168,8 +197,9 @@ def _terrain(spec: Any, base_dir: str, where: str):
                 return p.stem, terrains.load_toml(p)
             if spec not in terrains.PRESETS:
                 raise ScenarioError(
-                    f"{where}terrain = {spec!r} is unknown: must be a .toml file or "
-                    f"one of {terrains.names()}"
+                    f"{where}terrain = {spec!r} is unknown"
+                    f"{did_you_mean(spec, terrains.names())}: must be a .toml file "
+                    f"or one of {terrains.names()}"
                 )
             return spec, terrains.preset(spec)
         d = _table(spec, "terrain", where)
@@ -203,8 +233,8 @@ def _dataclass(cls, fields: dict, section: str, where: str):
 
 def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     """A Scenario from TOML tables (load_toml) and options that override them:
-    terrain, controller, duration, seed, vref, sensor, pads, name (None:
-    unset)."""
+    terrain, controller, duration, seed, v_ref (or its old name vref), sensor,
+    pads, name (None: unset)."""
     from khr3hv import controllers, episode, sensor, terrains
     from khr3hv.mcu import ADCConfig
 
@@ -243,13 +273,15 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
         s_params = sensor.preset(s_preset)
     else:
         raise ScenarioError(
-            f"{src} = {s_preset!r} is unknown: must be one of "
-            f"{sorted(sensor.PRESETS)} or a sensor .toml file"
+            f"{src} = {s_preset!r} is unknown{did_you_mean(s_preset, sensor.PRESETS)}"
+            f": must be one of {sorted(sensor.PRESETS)} or a sensor .toml file"
         )
     pads = opts.get("pads", sd.get("pads", "single"))
-    if pads not in ("single", "quad"):
+    if pads not in PADS:
         src = "--pads" if "pads" in opts else f"{where}[sensor] pads"
-        raise ScenarioError(f"{src} = {pads!r}: must be 'single' or 'quad'")
+        raise ScenarioError(
+            f"{src} = {pads!r}{did_you_mean(pads, PADS)}: must be 'single' or 'quad'"
+        )
 
     # controller
     cd = _table(toml.get("controller", {}), "controller", where)
@@ -258,15 +290,19 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     if cname not in controllers.names():
         src = "--controller" if "controller" in opts else f"{where}[controller] name"
         raise ScenarioError(
-            f"{src} = {cname!r} is unknown: must be one of {controllers.names()}"
+            f"{src} = {cname!r} is unknown{did_you_mean(cname, controllers.names())}"
+            f": must be one of {controllers.names()}"
         )
     cls = controllers.config_class(cname)
-    if "vref" in opts:
+    # v_ref is --v-ref; vref, the old spelling --vref, still works
+    for key, flag in (("vref", "--vref"), ("v_ref", "--v-ref")):
+        if key not in opts:
+            continue
         if "v_ref" not in {f.name for f in dataclasses.fields(cls)}:
-            raise ScenarioError(f"--vref: controller {cname!r} has no v_ref threshold")
-        v = opts["vref"]
+            raise ScenarioError(f"{flag}: controller {cname!r} has no v_ref threshold")
+        v = opts[key]
         if not (math.isfinite(v) and 0 < v < 5):
-            raise ScenarioError(f"--vref = {v!r}: must be in (0, 5) V")
+            raise ScenarioError(f"{flag} = {v!r}: must be in (0, 5) V")
         cd["v_ref"] = float(v)
     ccfg = _dataclass(cls, cd, "controller", where)
 
@@ -417,13 +453,36 @@ def format_table(s: dict) -> str:
     return "\n".join(f"  {a:<{w}}  {b}" for a, b in rows)
 
 
+def hms(seconds: float) -> str:
+    """H:MM:SS of a duration (time left in progress lines)."""
+    s = max(0, round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
 class Progress:
-    """A \\r progress bar on a terminal; a few plain lines otherwise."""
+    """Simulated time done, with the wall-clock time left, on stderr: a \\r
+    bar on a terminal; otherwise a line at 25, 50 and 75 % and one at 100 %
+    when the episode is done."""
 
     def __init__(self, total: float, stream=None, tty: bool | None = None):
         self.total, self.stream = total, stream or sys.stderr
         self.tty = self.stream.isatty() if tty is None else tty
         self.last = -1
+        self.t0 = time.monotonic()
+
+    def _left(self, frac: float) -> str:
+        if frac >= 1.0:
+            return "0:00:00 left"
+        if frac < 0.01:  # too early for an estimate
+            return "? left"
+        wall = time.monotonic() - self.t0
+        return f"{hms(wall * (1 - frac) / frac)} left"
+
+    def _line(self, t: float, frac: float) -> str:
+        return (
+            f"{int(frac * 100):3d}%  t = {t:6.2f} / {self.total:g} s, "
+            f"{self._left(frac)}"
+        )
 
     def __call__(self, t: float) -> None:
         frac = min(1.0, (t + 1e-9) / self.total) if self.total > 0 else 1.0
@@ -432,18 +491,23 @@ class Progress:
             if pct != self.last:
                 self.last = pct
                 bar = "#" * (pct // 4)
-                self.stream.write(f"\r  [{bar:<25}] {pct:3d}%  t = {t:6.2f} s")
+                self.stream.write(f"\r  [{bar:<25}] {self._line(t, frac)}")
                 self.stream.flush()
         else:
-            q = int(frac * 4)  # a line at 25, 50, 75 %
-            if q != self.last and q > 0:
+            q = int(frac * 4)  # a line at 25, 50, 75 %; done() writes 100 %
+            if q != self.last and 0 < q < 4:
                 self.last = q
-                print(f"  t = {t:.2f} / {self.total:g} s", file=self.stream)
+                print(f"  {self._line(t, frac)}", file=self.stream)
 
     def done(self) -> None:
+        """The episode finished: show 100 % (the last tick may fall short
+        of it by one control period)."""
+        line = self._line(self.total, 1.0)
         if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+            self.stream.write(f"\r  [{'#' * 25}] {line}\n")
+        else:
+            print(f"  {line}", file=self.stream)
+        self.stream.flush()
 
 
 def earlier_run(out: Path) -> str | None:
@@ -545,11 +609,14 @@ def execute(
     from khr3hv import episode, recording
 
     out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_tmp(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private
+    owner = old = None
     try:
+        owner = _own(tmp)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private
         log = rec = None
         v_ref = float(getattr(sc.config.controller_config, "v_ref", math.nan))
         if rerun:
@@ -598,7 +665,6 @@ def execute(
         with open(tmp / "summary.json", "w") as f:
             json.dump(summary, f, indent=2)
             f.write("\n")
-        old = None
         if out.is_symlink() or out.exists():
             if not force:
                 raise ScenarioError(f"output directory {str(out)!r} appeared meanwhile")
@@ -611,17 +677,139 @@ def execute(
             )
             old = out.with_name(f".{out.name}.old-{os.getpid()}")
             out.rename(old)
+        # the lock file goes before the rename: a run's output holds none
+        (tmp / OWNER_FILE).unlink()
         tmp.rename(out)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
         return summary
     except BaseException:
+        Interrupts.shield_current()  # a second Ctrl-C must not stop the cleanup
+        if old is not None and not (out.is_symlink() or out.exists()):
+            old.rename(out)  # stopped between the two renames: put it back
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if owner is not None:
+            os.close(owner)
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
+OWNER_FILE = ".owner"
+
+
+def _own(tmp: Path) -> int:
+    """Lock tmp/OWNER_FILE for this process's life (the kernel drops the lock
+    when it dies, SIGKILL included), with our pid and host in it."""
+    part = tmp / f"{OWNER_FILE}.part"
+    fd = os.open(part, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        # renamed once locked: no other run can find it unlocked while we live
+        part.rename(tmp / OWNER_FILE)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
+
+
+def remove_stale_tmp(out: Path) -> list[Path]:
+    """Remove the temporary directories (.NAME.tmp-*) beside out that killed
+    runs left: only those whose owner lock is free, so whose run is dead.
+    One without an owner file (being created, or not ours) is left alone."""
+    removed = []
+    try:
+        found = sorted(out.parent.glob(f".{glob.escape(out.name)}.tmp-*"))
+    except OSError:
+        return removed
+    for d in found:
+        try:
+            if d.is_symlink() or not d.is_dir():
+                continue
+            fd = os.open(d / OWNER_FILE, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)  # held: its run is alive (or flock is not supported)
+            continue
+        try:
+            who = os.pread(fd, 200, 0).decode(errors="replace").split()
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+            pid = f" (pid {who[0]})" if who else ""
+            print(
+                f"khr3hv run: removed {d.name!r}, left by a killed run{pid}",
+                file=sys.stderr,
+            )
+        finally:
+            os.close(fd)
+    return removed
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM while a command runs; it exits 128 + signum."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class Interrupts:
+    """While active, SIGINT and SIGTERM raise Interrupted in the main thread,
+    and the first signal's number stays in .signum however the exception
+    surfaces: a library may wrap it in another error or swallow it (one
+    raised in a __del__), so the exit code comes from .signum, not from the
+    exception, and check() raises a swallowed one at the next safe point.
+    After shield(), signals are only recorded, so cleanup runs to its end."""
+
+    _current: Interrupts | None = None
+
+    def __init__(self):
+        self.signum: int | None = None
+        self.shielded = False
+        self._old: dict = {}
+
+    def _handle(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+        if not self.shielded:
+            raise Interrupted(signum)
+
+    @property
+    def code(self) -> int:
+        return 128 + (self.signum or signal.SIGINT)
+
+    def check(self) -> None:
+        if self.signum is not None and not self.shielded:
+            raise Interrupted(self.signum)
+
+    def shield(self) -> None:
+        self.shielded = True
+
+    @classmethod
+    def check_current(cls) -> None:
+        if cls._current is not None:
+            cls._current.check()
+
+    @classmethod
+    def shield_current(cls) -> None:
+        if cls._current is not None:
+            cls._current.shield()
+
+    def __enter__(self) -> Interrupts:
+        # handlers can be set in the main thread only (in-process callers)
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self._old[s] = signal.signal(s, self._handle)
+        self._prev, Interrupts._current = Interrupts._current, self
+        return self
+
+    def __exit__(self, *exc) -> None:
+        Interrupts._current = self._prev
+        for s, h in self._old.items():
+            signal.signal(s, signal.SIG_DFL if h is None else h)
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -633,7 +821,8 @@ def handle(args: argparse.Namespace) -> int:
             controller=args.controller,
             duration=args.duration,
             seed=args.seed,
-            vref=args.vref,
+            # named as typed, so an error names the option the user gave
+            **{"v_ref" if args.v_ref_flag == "--v-ref" else "vref": args.vref},
             sensor=args.sensor,
             pads=args.pads,
             name=args.name,
@@ -655,8 +844,26 @@ def handle(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     prog = None if args.quiet else Progress(sc.config.duration)
-    # SIGTERM unwinds like Ctrl-C, so the temporary directory is removed
-    signal.signal(signal.SIGTERM, _terminate)
+    # SIGINT and SIGTERM unwind, so execute removes its temporary directory
+    with Interrupts() as stop:
+        try:
+            code = _execute(args, sc, out, prog)
+        except BaseException:
+            if stop.signum is None:
+                raise
+            code = None
+        if stop.signum is not None:
+            stop.shield()
+            print(
+                f"khr3hv run: interrupted ({signal.Signals(stop.signum).name}); "
+                "its temporary files were removed",
+                file=sys.stderr,
+            )
+            return stop.code
+    return code
+
+
+def _execute(args, sc: Scenario, out: Path, prog) -> int:
     try:
         s = execute(
             sc,
@@ -707,6 +914,14 @@ def _int(name):
     return conv
 
 
+class _Spelled(argparse.Action):
+    """Store --v-ref's value, and which spelling was given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.v_ref_flag = option_string
+
+
 def register(sub) -> None:
     p = sub.add_parser(
         "run",
@@ -720,7 +935,14 @@ def register(sub) -> None:
     p.add_argument("--controller", help="controller name (table2, open-loop)")
     p.add_argument("--duration", type=_float("--duration"), help="seconds (0, 3600]")
     p.add_argument("--seed", type=_int("--seed"), help="episode seed (>= 0)")
-    p.add_argument("--vref", type=_float("--vref"), help="table2 threshold V_REF [V]")
+    p.add_argument(
+        "--v-ref",
+        "--vref",  # the old spelling
+        dest="vref",
+        type=_float("--v-ref"),
+        action=_Spelled,
+        help="table2 threshold V_REF [V] (also --vref)",
+    )
     p.add_argument("--sensor", help="sensor preset")
     p.add_argument("--pads", help="foot pads: single or quad")
     p.add_argument("--name", help="run name (default <terrain>-<controller>-s<seed>)")
@@ -739,4 +961,4 @@ def register(sub) -> None:
     p.add_argument("--no-rerun", action="store_true", help="no Rerun recording")
     p.add_argument("--no-plots", action="store_true", help="no plot images")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=handle)
+    p.set_defaults(func=handle, v_ref_flag=None)

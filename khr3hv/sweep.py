@@ -9,12 +9,16 @@ docs/sweep.md describes the spec, the outputs and the resume rules.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import fcntl
 import hashlib
 import itertools
 import json
 import math
 import os
+import signal
+import socket
 import sys
 import time
 import tomllib
@@ -24,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from khr3hv.cli import did_you_mean
 
 FORMAT = 1
 MANIFEST = "sweep.json"
@@ -58,7 +64,10 @@ BASE_KEYS = (
 EPISODE_FIELDS = ("duration", "pads", "vary_terrain_seed", "perturb_xy", "perturb_yaw")
 SECTIONS = ("terrain", "controller", "sensor", "adc")
 RANDOM_KEYS = ("min", "max", "log", "int", "choices")
+# khr3hv.scenario.SECTIONS: what a scenario file has at the top level
+SCENARIO_KEYS = ("name", "terrain", "sensor", "controller", "adc", "run")
 MAX_EPISODES = 10_000_000
+LOCK_FILE = ".sweep.lock"  # flock held by the running sweep; pid and host in it
 DEFAULT_CHUNK = 32
 
 
@@ -102,8 +111,16 @@ class Plan:
 def load_spec(path: str | Path) -> Plan:
     """Parse, validate and expand a spec file."""
     path = Path(path)
+    if path.is_dir():
+        raise SpecError(f"spec file {str(path)!r} is a directory: pass a sweep .toml")
     try:
         with open(path, "rb") as f:
+            if f.read(3) == b"RRF":
+                raise SpecError(
+                    f"{str(path)!r} is a Rerun recording, not a sweep spec: read "
+                    "it with `khr3hv inspect FILE`"
+                )
+            f.seek(0)
             raw = tomllib.load(f)
     except FileNotFoundError:
         raise SpecError(f"spec file {str(path)!r} does not exist") from None
@@ -171,7 +188,8 @@ def _check_path(where: str, path: str) -> None:
     allowed = _allowed_paths()
     if path not in allowed:
         raise SpecError(
-            f"{where} field {path!r} is unknown; allowed: {', '.join(allowed)}"
+            f"{where} field {path!r} is unknown{did_you_mean(path, allowed)}; "
+            f"allowed: {', '.join(allowed)}"
         )
 
 
@@ -180,7 +198,10 @@ def _canonical_base(base: dict, base_dir: Path) -> dict:
         raise SpecError("base must be a table")
     unknown = sorted(set(base) - set(BASE_KEYS))
     if unknown:
-        raise SpecError(f"base field(s) {unknown} unknown; allowed: {list(BASE_KEYS)}")
+        raise SpecError(
+            f"base field(s) {unknown} unknown{did_you_mean(unknown[0], BASE_KEYS)}; "
+            f"allowed: {list(BASE_KEYS)}"
+        )
     out = {k: v for k, v in base.items() if k not in SECTIONS}
     for s in SECTIONS:
         v = base.get(s, {})
@@ -210,8 +231,14 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
     base_dir = Path(base_dir)
     unknown = sorted(set(raw) - set(TOP_KEYS))
     if unknown:
+        if set(unknown) <= set(SCENARIO_KEYS) and not set(raw) & set(TOP_KEYS):
+            raise SpecError(
+                f"a scenario file, not a sweep spec (it has {unknown[0]!r}, no "
+                "grid or random): run it with `khr3hv run FILE`"
+            )
         raise SpecError(
-            f"unknown top-level field(s) {unknown}; allowed: {list(TOP_KEYS)}"
+            f"unknown top-level field(s) {unknown}"
+            f"{did_you_mean(unknown[0], TOP_KEYS)}; allowed: {list(TOP_KEYS)}"
         )
     per = _check_int("episodes_per_point", raw.get("episodes_per_point", 1), 1, 100_000)
     seed = _check_int("seed", raw.get("seed", 0), 0, 2**31 - 1)
@@ -353,7 +380,7 @@ def _episode_config(base: dict, point: dict):
     """The EpisodeConfig of a point; errors name the offending field."""
     from khr3hv import controllers, episode, terrains
     from khr3hv.mcu import ADCConfig
-    from khr3hv.sensor import DEFAULT_PRESET, SensorParams, preset
+    from khr3hv.sensor import DEFAULT_PRESET, PRESETS, SensorParams, preset
 
     sec = {s: dict(base[s]) for s in SECTIONS}
     top = {k: base[k] for k in EPISODE_FIELDS if k in base}
@@ -379,13 +406,22 @@ def _episode_config(base: dict, point: dict):
         if path is not None:
             ground = terrains.load_toml(path)
         else:
-            ground = terrains.preset(t.pop("preset", "smooth-hard"))
+            name = t.pop("preset", "smooth-hard")
+            if not isinstance(name, str) or name not in terrains.PRESETS:
+                raise SpecError(
+                    f"terrain.preset{where} = {name!r} is unknown"
+                    f"{did_you_mean(name, terrains.names())}; allowed: "
+                    f"{terrains.names()}"
+                )
+            ground = terrains.preset(name)
         if "friction" in t and _number(t["friction"]):
             t["friction"] = (float(t["friction"]), *ground.friction[1:])
         if t:
             fields = {**ground.metadata(), **t}
             fields.pop("effective_plate_mass", None)
             ground = terrains.from_dict(fields, where=f"terrain{where}")
+    except SpecError:
+        raise
     except (ValueError, TypeError) as e:
         raise SpecError(f"terrain{where}: {e}") from None
 
@@ -393,14 +429,15 @@ def _episode_config(base: dict, point: dict):
     name = c.pop("name", "table2")
     if name not in controllers.names():
         raise SpecError(
-            f"controller.name{where} = {name!r}: allowed: {controllers.names()}"
+            f"controller.name{where} = {name!r}"
+            f"{did_you_mean(name, controllers.names())}: allowed: {controllers.names()}"
         )
     allowed = [f.name for f in dataclasses.fields(controllers.config_class(name))]
     unknown = sorted(set(c) - set(allowed))
     if unknown:
         raise SpecError(
             f"controller{where}: unknown field(s) {unknown} for "
-            f"{name!r}; allowed: {allowed}"
+            f"{name!r}{did_you_mean(unknown[0], allowed)}; allowed: {allowed}"
         )
     try:
         ctl = controllers.make_config(name, c)
@@ -408,6 +445,12 @@ def _episode_config(base: dict, point: dict):
         raise SpecError(f"controller{where}: {e}") from None
 
     s = sec["sensor"]
+    sname = s.get("preset", DEFAULT_PRESET)
+    if not isinstance(sname, str) or sname not in PRESETS:
+        raise SpecError(
+            f"sensor.preset{where} = {sname!r} is unknown"
+            f"{did_you_mean(sname, PRESETS)}; allowed: {sorted(PRESETS)}"
+        )
     try:
         sp = preset(s.pop("preset", DEFAULT_PRESET))
         sp = sp.replace(**s) if s else sp
@@ -419,8 +462,11 @@ def _episode_config(base: dict, point: dict):
         adc = ADCConfig(**sec["adc"])
     except TypeError:
         allowed = [f.name for f in dataclasses.fields(ADCConfig)]
+        bad = sorted(set(sec["adc"]) - set(allowed))
+        hint = did_you_mean(bad[0], allowed) if bad else ""
         raise SpecError(
-            f"adc{where}: unknown field in {sorted(sec['adc'])}; allowed: {allowed}"
+            f"adc{where}: unknown field in {sorted(sec['adc'])}{hint}; "
+            f"allowed: {allowed}"
         ) from None
     except ValueError as e:
         raise SpecError(f"adc{where}: {e}") from None
@@ -438,7 +484,10 @@ def _episode_config(base: dict, point: dict):
         raise SpecError(f"{e}{where}") from None
     pads = top.get("pads", "single")
     if pads not in ("single", "quad"):
-        raise SpecError(f"pads{where} = {pads!r}: allowed: ['single', 'quad']")
+        raise SpecError(
+            f"pads{where} = {pads!r}{did_you_mean(pads, ('single', 'quad'))}: "
+            "allowed: ['single', 'quad']"
+        )
     vary = top.get("vary_terrain_seed", True)
     if not isinstance(vary, bool):
         raise SpecError(f"vary_terrain_seed{where} = {vary!r}: must be true or false")
@@ -656,11 +705,7 @@ def prepare_dir(out: Path, p: Plan, spec_text: str) -> None:
                 "choose a new --out"
             )
         return
-    if out.exists() and any(out.iterdir()):
-        raise SpecError(
-            f"--out {str(out)!r} exists and is not a sweep directory (no "
-            f"{MANIFEST}); refusing to write into it: choose a new or empty --out"
-        )
+    _refuse_foreign(out)
     (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
     atomic_write(out / "spec.toml", lambda f: f.write(spec_text.encode()))
     manifest = {
@@ -677,10 +722,82 @@ def prepare_dir(out: Path, p: Plan, spec_text: str) -> None:
     atomic_write(man, lambda f: f.write(json.dumps(manifest, indent=1).encode()))
 
 
+def _foreign(out: Path) -> bool:
+    """out holds something and no manifest: not (yet) a sweep directory. Our
+    lock file, our temp files and an empty chunks/ (a sweep killed while
+    creating the directory) do not count."""
+    if not out.is_dir() or (out / MANIFEST).exists():
+        return False
+    for e in out.iterdir():
+        if e.is_symlink() or not (e.is_file() or e.is_dir()):
+            return True
+        if e.name == LOCK_FILE or (e.name.endswith(".tmp") and _our_tmp(e.name)):
+            continue
+        if e.name == CHUNK_DIR and e.is_dir() and not any(e.iterdir()):
+            continue
+        return True
+    return False
+
+
+def _refuse_foreign(out: Path) -> None:
+    if _foreign(out):
+        raise SpecError(
+            f"--out {str(out)!r} exists and is not a sweep directory (no "
+            f"{MANIFEST}); refusing to write into it: choose a new or empty --out"
+        )
+
+
+@contextlib.contextmanager
+def locked(out: Path):
+    """Hold out/LOCK_FILE (flock) while the block runs: a second sweep on the
+    same directory is refused, naming the holder's pid. The kernel drops the
+    lock when its process dies, SIGKILL included, so a lock never goes stale."""
+    check_out(out)
+    lock = out / LOCK_FILE
+    if not lock.is_file():
+        _refuse_foreign(out)  # before a lock file is written into it
+        out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            who = os.pread(fd, 200, 0).decode(errors="replace").split()
+            pid = f"pid {who[0]}" if who else "pid unknown"
+            if len(who) > 1 and who[1] != socket.gethostname():
+                pid += f" on {who[1]}"
+            raise SpecError(
+                f"--out {str(out)!r} is busy: another sweep ({pid}) is running "
+                "in it; wait for it to end, or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        _refuse_foreign(out)  # again, now that no sweep can be changing it
+        yield
+    finally:
+        os.close(fd)
+
+
+def _our_tmp(name: str) -> bool:
+    """An atomic_write temp name of a file prepare_dir writes."""
+    return any(
+        name.startswith(f".{n}.") and name[len(n) + 2 : -4].isdigit()
+        for n in ("spec.toml", MANIFEST)
+    )
+
+
+def remove_stale_tmp(out: Path) -> None:
+    """Remove the temp files of killed sweeps (atomic_write's, never renamed,
+    so incomplete). Only the lock holder calls it: no other sweep is writing."""
+    names = ("spec.toml", MANIFEST, EPISODES_FILE, *SUMMARY_FILES)
+    stale = [f for n in names for f in out.glob(f".{n}.*.tmp")]
+    stale += (out / CHUNK_DIR).glob(".chunk-*.tmp")
+    for tmp in stale:
+        tmp.unlink(missing_ok=True)
+
+
 def pending_chunks(out: Path, p: Plan) -> list[int]:
-    d = out / CHUNK_DIR
-    for tmp in d.glob(".chunk-*.tmp"):
-        tmp.unlink()  # left by a killed run: never renamed, so incomplete
+    remove_stale_tmp(out)
     return [i for i in range(p.nchunks) if not chunk_path(out, i).exists()]
 
 
@@ -701,12 +818,14 @@ class Progress:
         rate = n / dt if dt > 0 and n else 0.0
         left = (self.total - self.done) / rate if rate else math.nan
         frac = self.done / self.total if self.total else 1.0
+        if self.done >= self.total:
+            left = 0.0
         width = 24
         bar = "#" * round(frac * width)
         eta = "?" if math.isnan(left) else _hms(left)
         return (
-            f"sweep [{bar:<{width}}] {self.done}/{self.total} episodes "
-            f"{rate:.2f} ep/s, {eta} left"
+            f"sweep [{bar:<{width}}] {int(frac * 100):3d}%  {self.done}/{self.total} "
+            f"episodes {rate:.2f} ep/s, {eta} left"
         )
 
     def update(self, n: int, force: bool = False) -> None:
@@ -726,8 +845,9 @@ class Progress:
 
 
 def _hms(s: float) -> str:
-    s = round(s)
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+    from khr3hv.scenario import hms
+
+    return hms(s)
 
 
 def run_sweep(
@@ -742,10 +862,19 @@ def run_sweep(
     on_tick=None,
 ) -> dict:
     """Run (or finish) the sweep into out; returns {"episodes": table,
-    "summary": table}."""
+    "summary": table, "ran": episodes run now (0: all were done before)}."""
     out = Path(out)
     # ray: many one-thread tasks fill a cluster; local: one Batch, all cores
     threads = threads or (1 if backend == "ray" else os.cpu_count() or 1)
+    with locked(out):
+        return _run_locked(
+            p, out, spec_text, threads, backend, address, progress, on_tick
+        )
+
+
+def _run_locked(p, out, spec_text, threads, backend, address, progress, on_tick):
+    from khr3hv.scenario import Interrupts
+
     prepare_dir(out, p, spec_text or json.dumps(p.spec))
     todo = pending_chunks(out, p)
     done = len(p.episodes) - sum(len(p.chunk(i)) for i in todo)
@@ -758,10 +887,12 @@ def run_sweep(
     def save(i: int, cols: dict) -> None:
         _write_parquet(chunk_path(out, i), _chunk_table(p, cols))
         bar.update(len(cols["point_id"]))
+        Interrupts.check_current()  # a signal a library swallowed stops here
 
     try:
         if backend == "local":
             for i in todo:
+                Interrupts.check_current()
                 save(i, run_chunk(p.chunk(i), threads, on_tick=on_tick))
         elif backend == "ray":
             _run_ray(p, todo, threads, address, save)
@@ -769,7 +900,8 @@ def run_sweep(
             raise SpecError(f"backend = {backend!r}: allowed: ['local', 'ray']")
     finally:
         bar.close()
-    return finish(out, p)
+    Interrupts.check_current()
+    return {**finish(out, p), "ran": len(p.episodes) - done}
 
 
 def _ray_chunk(episodes, threads):
@@ -990,19 +1122,44 @@ def register(subparsers) -> None:
         default="success_rate,speed_mean_mps",
         help="comma-separated summary columns",
     )
+    q.add_argument(
+        "--force", action="store_true", help="replace existing plots in DIR/plots"
+    )
     q.set_defaults(func=_cmd_plot)
 
 
+def _err(cmd: str, msg: str) -> int:
+    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
+    return 2
+
+
 def _cmd_sweep(args) -> int:
-    if args.threads < 0:
+    from khr3hv.scenario import Interrupts
+
+    # the exit code comes from the signal, wherever it landed (stop.signum)
+    with Interrupts() as stop:
+        try:
+            code = _sweep(args)
+        except BaseException:
+            if stop.signum is None:
+                raise
+        if stop.signum is None:
+            return code
+        stop.shield()
         print(
-            f"error: --threads = {args.threads}: must be >= 0 (0: all cores)",
+            f"khr3hv sweep: interrupted ({signal.Signals(stop.signum).name}): "
+            "finished chunks are kept in --out; run the same command again to "
+            "resume",
             file=sys.stderr,
         )
-        return 2
+        return stop.code
+
+
+def _sweep(args) -> int:
+    if args.threads < 0:
+        return _err("sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)")
     if args.address and args.backend != "ray":
-        print("error: --address needs --backend ray", file=sys.stderr)
-        return 2
+        return _err("sweep", "--address needs --backend ray")
     try:
         check_out(Path(args.out))  # before a large spec is expanded
         p = load_spec(args.spec)
@@ -1017,25 +1174,25 @@ def _cmd_sweep(args) -> int:
             progress=not args.quiet,
         )
     except SpecError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _err("sweep", str(e))
     except OSError as e:
         # e.g. a read-only file system; finished chunks stay in --out
         where = f" ({e.filename})" if e.filename else ""
+        return _err(
+            "sweep", f"cannot write --out {str(args.out)!r}: {e.strerror or e}{where}"
+        )
+    if not res["ran"]:
         print(
-            f"error: cannot write --out {str(args.out)!r}: {e.strerror or e}{where}",
+            f"khr3hv sweep: nothing left to run: all {len(p.episodes)} episodes "
+            f"of this spec are already in {str(args.out)!r}; summary rebuilt "
+            "from them",
             file=sys.stderr,
         )
-        return 2
-    except KeyboardInterrupt:
-        print(
-            "interrupted: finished chunks are kept in --out; run the same command "
-            "again to resume",
-            file=sys.stderr,
-        )
-        return 130
     print(format_summary(res["summary"]))
-    print(f"{len(p.episodes)} episodes, {len(p.points)} points -> {args.out}")
+    print(
+        f"{len(p.episodes)} episodes ({res['ran']} run now), {len(p.points)} "
+        f"points -> {args.out}"
+    )
     return 0
 
 
@@ -1048,10 +1205,15 @@ def _cmd_plot(args) -> int:
             x=args.x,
             y=args.y,
             metrics=[m for m in args.metrics.split(",") if m],
+            force=args.force,
         )
     except (SpecError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return _err("sweep-plot", str(e))
+    except OSError as e:
+        where = f" ({e.filename})" if e.filename else ""
+        return _err(
+            "sweep-plot", f"cannot write {args.dir!r}/plots: {e.strerror or e}{where}"
+        )
     for f in files:
         print(f)
     return 0

@@ -222,19 +222,119 @@ def test_progress_line_and_tty():
 
     s = io.StringIO()
     p = Progress(1.0, stream=s, tty=False)
-    for k in range(100):
-        p(k * 0.01)
-    lines = s.getvalue().splitlines()
-    assert 1 <= len(lines) <= 4 and "\r" not in s.getvalue()
-    s = io.StringIO()
-    p = Progress(1.0, stream=s, tty=True)
-    for k in range(101):
+    for k in range(100):  # the last tick is one period short of the end
         p(k * 0.01)
     p.done()
+    lines = s.getvalue().splitlines()
+    assert len(lines) == 4 and "\r" not in s.getvalue()
+    assert [ln.split("%")[0].strip() for ln in lines] == ["25", "50", "75", "100"]
+    assert all(ln.endswith(" left") for ln in lines), lines
+    assert lines[-1].strip() == "100%  t =   1.00 / 1 s, 0:00:00 left"
+    s = io.StringIO()
+    p = Progress(1.0, stream=s, tty=True)
+    for k in range(100):
+        p(k * 0.01)
+    assert "100%" not in s.getvalue()
+    p.done()
     assert s.getvalue().count("\r") == 101 and s.getvalue().endswith(
-        "100%  t =   1.00 s\n"
+        "100%  t =   1.00 / 1 s, 0:00:00 left\n"
     )
+    assert "? left" in s.getvalue().split("\r")[1]  # no estimate at 0 %
     assert not math.isnan(p.total)
+
+
+def test_progress_time_left_from_wall_clock():
+    import io
+
+    from khr3hv.scenario import Progress
+
+    s = io.StringIO()
+    p = Progress(10.0, stream=s, tty=False)
+    p.t0 -= 30.0  # a quarter done in 30 s: 90 s left
+    p(2.5)
+    assert s.getvalue().strip() == "25%  t =   2.50 / 10 s, 0:01:30 left"
+
+
+def test_v_ref_spellings(tmp_path, capsys):
+    argv = ["run", "--no-rerun", "--no-plots", "--quiet", "--duration", "0.1"]
+    for flag in ("--v-ref", "--vref"):
+        out = tmp_path / flag.strip("-")
+        assert main([*argv, flag, "0.7", "--out", str(out)]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert s["scenario"]["controller"]["v_ref"] == 0.7
+        capsys.readouterr()
+        # an error names the spelling given
+        assert main([*argv, flag, "7", "--out", str(tmp_path / "x")]) == 2
+        _one_line_error(capsys, f"{flag} = 7.0: must be in (0, 5) V")
+
+
+@pytest.mark.parametrize(
+    ("args", "hint"),
+    [
+        (["--terrain", "smoth-soft"], "(did you mean 'smooth-soft'?)"),
+        (["--controller", "tabel2"], "(did you mean 'table2'?)"),
+        (["--pads", "quadd"], "(did you mean 'quad'?)"),
+        (["--sensor", "a201-khr3h"], "(did you mean 'a201-khr3hv'?)"),
+    ],
+)
+def test_mistyped_value_suggests(tmp_path, capsys, args, hint):
+    assert main([*RUN, *args, "--out", str(tmp_path / "o")]) == 2
+    _one_line_error(capsys, hint)
+
+
+@pytest.mark.parametrize(
+    ("text", "hint"),
+    [
+        (
+            "[run]\ndurration = 1.0\n",
+            "unknown field 'durration' (did you mean 'duration'?)",
+        ),
+        (
+            "[controler]\nv_ref = 0.7\n",
+            "unknown field 'controler' (did you mean 'controller'?)",
+        ),
+        ("[controller]\nv_rf = 0.7\n", "(did you mean 'v_ref'?)"),
+        ("[adc]\nbitz = 8\n", "(did you mean 'bits'?)"),
+    ],
+)
+def test_mistyped_toml_field_suggests(tmp_path, capsys, text, hint):
+    (tmp_path / "s.toml").write_text(text)
+    assert main(["run", str(tmp_path / "s.toml"), *RUN[1:]]) == 2
+    _one_line_error(capsys, "s.toml: ", hint)
+
+
+def test_mistyped_option_suggests(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--durration", "3"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == (
+        "khr3hv run: error: unrecognized arguments: --durration "
+        "(did you mean '--duration'?)"
+    )
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--seed", "x"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("khr3hv run: error: argument --seed: ")
+    with pytest.raises(SystemExit) as e:
+        main(["rn"])
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("khr3hv: error: ") and "(did you mean 'run'?)" in err
+
+
+def test_a_file_run_does_not_read_is_refused(tmp_path, capsys):
+    (tmp_path / "r.rrd").write_bytes(b"RRF2\0\0\0\0" + bytes(range(200)))
+    (tmp_path / "sweep.toml").write_text("[grid]\nseed = [1, 2]\n")
+    (tmp_path / "d").mkdir()
+    for name, needle in (
+        ("r.rrd", "is a Rerun recording, not a scenario file"),
+        ("sweep.toml", "a sweep spec, not a scenario file"),
+        ("d", "is a directory"),
+    ):
+        assert main(["run", str(tmp_path / name), *RUN[1:]]) == 2
+        _one_line_error(capsys, needle)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "r.rrd", "sweep.toml"]
 
 
 def _one_line_error(capsys, *needles, last=False):
@@ -310,3 +410,74 @@ def test_out_in_a_directory_we_may_not_write_refused(tmp_path, monkeypatch, caps
     assert main([*RUN, "--out", str(ro / "run")]) == 2
     _one_line_error(capsys, "is not writable")
     assert list(ro.iterdir()) == []
+
+
+def _start_run(out, *extra):
+    """A long `khr3hv run` subprocess, returned once its episode runs (its
+    temporary directory holds the owner lock)."""
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "khr3hv.cli", "run", "--duration", "600", "--quiet"]
+        + [*extra, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not list(out.parent.glob(f".{out.name}.tmp-*/.owner")):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the run never started its episode"
+        time.sleep(0.02)
+    return proc
+
+
+@pytest.mark.parametrize(
+    "sig,extra",
+    [("SIGINT", ["--no-rerun"]), ("SIGTERM", ["--no-rerun"]), ("SIGTERM", [])],
+)
+def test_signal_exit_code_and_cleanup(tmp_path, sig, extra):
+    import signal
+
+    out = tmp_path / "run"
+    proc = _start_run(out, "--no-plots", *extra)
+    num = signal.Signals[sig]
+    proc.send_signal(num)
+    assert proc.wait(timeout=60) == 128 + num
+    err = proc.stderr.read()
+    assert f"interrupted ({sig})" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_killed_run_temp_dir_removed_by_the_next_run(tmp_path, capsys):
+    import fcntl
+    import signal
+
+    from khr3hv import scenario
+
+    out = tmp_path / "run"
+    proc = _start_run(out, *RUN[3:5])
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=60) == -signal.SIGKILL
+    (dead,) = tmp_path.glob(".run.tmp-*")
+    # one of another (old or foreign) writer and one a live run holds: kept
+    (tmp_path / ".run.tmp-foreign").mkdir()
+    live = tmp_path / ".run.tmp-live"
+    live.mkdir()
+    fd = os.open(live / scenario.OWNER_FILE, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        capsys.readouterr()
+        assert main([*RUN[:1], "--duration", "0.05", *RUN[3:], "--out", str(out)]) == 0
+    finally:
+        os.close(fd)
+    err = capsys.readouterr().err
+    assert f"removed {dead.name!r}, left by a killed run (pid {proc.pid})" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        ".run.tmp-foreign",
+        ".run.tmp-live",
+        "run",
+    ]
+    assert sorted(os.listdir(out)) == ["summary.json"]

@@ -255,6 +255,9 @@ def test_rerun_finished_is_noop_and_changed_spec_refused(finished, tmp_path, cap
     before = {f: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()}
     assert cli.main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 0
     assert {f: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()} == before
+    o, err = capsys.readouterr()
+    assert err.startswith("khr3hv sweep: nothing left to run: all 8 episodes"), err
+    assert "8 episodes (0 run now), 4 points" in o
     other = write(tmp_path, SPEC.replace("0.8]", "0.9]"))
     assert cli.main(["sweep", str(other), "--out", str(out)]) == 2
     err = capsys.readouterr().err
@@ -267,35 +270,73 @@ def test_rerun_finished_is_noop_and_changed_spec_refused(finished, tmp_path, cap
     assert os.listdir(tmp_path / "mine") == ["notes.txt"]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
+# A sweep whose second chunk blocks at its third control tick until a signal
+# comes, after touching MARKER: the signal lands mid-chunk however loaded the
+# machine is.
+BLOCKING_SWEEP = """
+import sys, time
+from khr3hv import cli, sweep
+
+marker, argv = sys.argv[1], sys.argv[2:]
+real, calls = sweep.run_chunk, []
+
+def tick(t):
+    if t.k == 2:
+        open(marker, "w").close()
+        while True:
+            time.sleep(0.01)
+
+def run_chunk(episodes, threads=1, *, on_tick=None):
+    calls.append(1)
+    return real(episodes, threads, on_tick=tick if len(calls) == 2 else on_tick)
+
+sweep.run_chunk = run_chunk
+sys.exit(cli.main(argv))
+"""
+
+
+def sweep_cmd(spec, out):
+    return ["sweep", str(spec), "--out", str(out), "--threads", "1", "--quiet"]
+
+
+def start_blocking_sweep(tmp_path, spec, out):
+    """A sweep subprocess that has written chunk 0 and is inside chunk 1."""
+    marker = tmp_path / "in-chunk-1"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", BLOCKING_SWEEP, str(marker), *sweep_cmd(spec, out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 240
+    while not marker.exists():
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the sweep never reached chunk 1"
+        time.sleep(0.02)
+    return proc
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT, signal.SIGTERM])
 def test_resume_after_kill(finished, tmp_path, sig):
     spec, ref_out, _ = finished
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "khr3hv.cli",
-        "sweep",
-        str(spec),
-        "--out",
-        str(out),
-        "--threads",
-        "1",
-    ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
-    while not list((out / "chunks").glob("chunk-*.parquet")):
-        assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
+    proc = start_blocking_sweep(tmp_path, spec, out)
+    # as if it had been writing a chunk when it died
+    (out / "chunks" / ".chunk-000001.parquet.99999.tmp").write_bytes(b"PAR1")
     proc.send_signal(sig)
-    rc = proc.wait()
-    assert rc == (130 if sig == signal.SIGINT else -signal.SIGKILL)
+    rc = proc.wait(timeout=60)
+    err = proc.stderr.read()
+    assert rc == (-sig if sig == signal.SIGKILL else 128 + sig), err
+    assert "Traceback" not in err
+    if sig != signal.SIGKILL:
+        assert f"interrupted ({signal.Signals(sig).name})" in err
+        assert "run the same command again to resume" in err
     done = sorted((out / "chunks").glob("chunk-*.parquet"))
-    assert 1 <= len(done) < 3, "killed too late to test resume"
+    assert [f.name for f in done] == ["chunk-000000.parquet"]
     kept = {f.name: f.read_bytes() for f in done}
     stamps = {f.name: f.stat().st_mtime_ns for f in done}
     assert not (out / sweep.EPISODES_FILE).exists()
+    cmd = [sys.executable, "-m", "khr3hv.cli", *sweep_cmd(spec, out)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     # finished chunks were neither redone nor lost
@@ -310,6 +351,118 @@ def test_resume_after_kill(finished, tmp_path, sig):
     assert not list((out / "chunks").glob(".*tmp"))
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_exit_code_wherever_it_lands(finished, tmp_path, sig):
+    """Sent when chunk 0 appears (no hook): the sweep stops with 128 + sig,
+    or, on a machine so slow to deliver it that the sweep ended first, 0."""
+    spec, _, _ = finished
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "khr3hv.cli", *sweep_cmd(spec, out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240
+    while not (out / "chunks" / "chunk-000000.parquet").exists():
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    proc.send_signal(sig)
+    rc = proc.wait(timeout=120)
+    err = proc.stderr.read().decode()
+    assert rc in (128 + sig, 0), err
+    assert "Traceback" not in err
+    assert not list((out / "chunks").glob(".*tmp"))
+
+
+def test_second_sweep_on_a_busy_directory_refused(finished, tmp_path, capsys):
+    from khr3hv import cli
+
+    spec, ref_out, _ = finished
+    out = tmp_path / "out"
+    proc = start_blocking_sweep(tmp_path, spec, out)
+    try:
+        live = out / "chunks" / ".chunk-000001.parquet.12345.tmp"
+        live.write_bytes(b"PAR1 being written")
+        before = {f.name: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()}
+        assert cli.main(sweep_cmd(spec, out)) == 2
+        err = capsys.readouterr().err
+        assert "is busy" in err and f"pid {proc.pid}" in err, err
+        # the live sweep's files, its temp chunk included, are untouched
+        after = {f.name: f.stat().st_mtime_ns for f in (out / "chunks").iterdir()}
+        assert after == before
+        assert (out / sweep.LOCK_FILE).read_text().split()[0] == str(proc.pid)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    # its lock went with it: the next sweep holds it, cleans and finishes
+    assert cli.main(sweep_cmd(spec, out)) == 0
+    assert not live.exists()
+    a = pq.read_table(out / sweep.EPISODES_FILE)
+    assert same_table(a, pq.read_table(ref_out / sweep.EPISODES_FILE))
+
+
+def test_lock_held_by_another_process(tmp_path, capsys):
+    """Any process holding the lock file makes the directory busy; a new
+    directory gets the lock before anything else is written into it."""
+    import fcntl
+
+    from khr3hv import cli
+
+    spec = write(tmp_path, SPEC)
+    out = tmp_path / "new"
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import fcntl, os, sys, time\n"
+            "os.mkdir(sys.argv[1])\n"
+            "fd = os.open(sys.argv[1] + '/' + sys.argv[2], os.O_RDWR | os.O_CREAT)\n"
+            "fcntl.flock(fd, fcntl.LOCK_EX)\n"
+            "print('locked', flush=True)\n"
+            "time.sleep(120)\n",
+            str(out),
+            sweep.LOCK_FILE,
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline() == "locked\n"
+        assert cli.main(sweep_cmd(spec, out)) == 2
+        err = capsys.readouterr().err
+        assert "is busy" in err and "pid unknown" in err
+        assert os.listdir(out) == [sweep.LOCK_FILE]
+    finally:
+        holder.kill()
+        holder.wait()
+    # free again: flock says so, the file's presence does not matter
+    fd = os.open(out / sweep.LOCK_FILE, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.close(fd)
+
+
+def test_stale_temp_files_removed_only_under_the_lock(tmp_path):
+    p = plan("[base]\nduration = 0.05\n")
+    out = tmp_path / "out"
+    with sweep.locked(out):
+        sweep.prepare_dir(out, p, "")
+    stale = [
+        out / "chunks" / ".chunk-000000.parquet.4242.tmp",
+        out / f".{sweep.EPISODES_FILE}.4242.tmp",
+    ]
+    for f in stale:
+        f.write_bytes(b"x")
+    with sweep.locked(out):
+        assert sweep.pending_chunks(out, p) == [0]
+    assert not any(f.exists() for f in stale)
+    # a directory a killed sweep left before its manifest is still ours
+    other = tmp_path / "other"
+    (other / "chunks").mkdir(parents=True)
+    (other / sweep.LOCK_FILE).write_text("1 host\n")
+    (other / ".spec.toml.77.tmp").write_text("half")
+    sweep.run_sweep(p, other, progress=False)
+    assert sorted(os.listdir(other / "chunks")) == ["chunk-000000.parquet"]
+    assert not (other / ".spec.toml.77.tmp").exists()
+
+
 def test_progress_lines():
     import io
 
@@ -318,8 +471,28 @@ def test_progress_lines():
     bar.t0 -= 2.0  # 4 episodes in 2 s: 2 ep/s, 4 left: 2 s
     bar.update(4)
     line = s.getvalue().strip()
-    assert line.endswith("6/10 episodes 2.00 ep/s, 0:00:02 left"), line
+    assert line.endswith(" 60%  6/10 episodes 2.00 ep/s, 0:00:02 left"), line
     assert "\r" not in s.getvalue()
+    bar.every = math.inf
+    bar.update(4)  # the last chunk: a line at 100 % whatever the interval
+    line = s.getvalue().strip().splitlines()[-1]
+    assert line.endswith("100%  10/10 episodes 4.00 ep/s, 0:00:00 left"), line
+
+
+def test_progress_reaches_100_on_a_tty():
+    import io
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = Tty()
+    bar = sweep.Progress(3, stream=s, every=math.inf)
+    for _ in range(3):
+        bar.update(1)
+    bar.close()
+    assert s.getvalue().count("\r") == 3 and s.getvalue().endswith(" left\n")
+    assert "100%  3/3 episodes" in s.getvalue().split("\r")[-1]
 
 
 def test_sweep_plot(finished, capsys):
@@ -332,6 +505,89 @@ def test_sweep_plot(finished, capsys):
         assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli.main(["sweep-plot", str(out), "--metrics", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
+    # the plots exist now: a second run refuses and leaves them, unless --force
+    before = {f: f.stat().st_mtime_ns for f in (out / "plots").iterdir()}
+    capsys.readouterr()
+    assert cli.main(["sweep-plot", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("khr3hv sweep-plot: error: ") and "\n" not in err, err
+    assert "already holds success_rate.png, speed_mean_mps.png" in err
+    assert "--force" in err
+    assert {f: f.stat().st_mtime_ns for f in (out / "plots").iterdir()} == before
+    assert cli.main(["sweep-plot", str(out), "--force"]) == 0
+    assert cli.main(["sweep-plot", str(out), "--metrics", "succes_rate"]) == 2
+    assert "(did you mean 'success_rate'?)" in capsys.readouterr().err
+    assert cli.main(["sweep-plot", str(out), "--x", "controller.vref"]) == 2
+    assert "(did you mean 'controller.v_ref'?)" in capsys.readouterr().err
+
+
+def test_sweep_plot_refuses_what_is_not_a_finished_sweep(tmp_path, capsys):
+    from khr3hv import cli
+
+    (tmp_path / "f.toml").write_text("x = 1\n")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "sweep.json").write_text("{not json")
+    (bad / "summary.parquet").write_bytes(b"PAR1 not really")
+    cases = [
+        (tmp_path / "none", "does not exist"),
+        (tmp_path / "f.toml", "is a file"),
+        (tmp_path, "is not a sweep directory"),
+        (bad, "is not a khr3hv sweep manifest"),
+    ]
+    for d, needle in cases:
+        assert cli.main(["sweep-plot", str(d)]) == 2, d
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("khr3hv sweep-plot: error: ") and "\n" not in err, err
+        assert needle in err, err
+    (bad / "sweep.json").write_text('{"params": []}')
+    assert cli.main(["sweep-plot", str(bad)]) == 2
+    assert "is not a readable Parquet table" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("text", "hint"),
+    [
+        ("episodes_per_pont = 2\n", "(did you mean 'episodes_per_point'?)"),
+        ("[grid]\nterrain.stifness = [1e4]\n", "(did you mean 'terrain.stiffness'?)"),
+        ("[base]\nduraton = 1.0\n", "(did you mean 'duration'?)"),
+        ("[base]\nterrain = 'smoth-soft'\n", "(did you mean 'smooth-soft'?)"),
+        ("[base]\ncontroller = 'tabel2'\n", "(did you mean 'table2'?)"),
+        ("[base.controller]\nv_rf = 0.7\n", "(did you mean 'v_ref'?)"),
+        ("[base]\npads = 'quadd'\n", "(did you mean 'quad'?)"),
+        ("[base.adc]\nbitz = 8\n", "(did you mean 'bits'?)"),
+    ],
+)
+def test_mistyped_spec_field_suggests(tmp_path, capsys, text, hint):
+    from khr3hv import cli
+
+    spec = write(tmp_path, text)
+    assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    _sweep_error(capsys, hint)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_file_sweep_does_not_read_is_refused(tmp_path, capsys):
+    from khr3hv import cli
+
+    (tmp_path / "run.toml").write_text('name = "x"\n[run]\nduration = 1.0\n')
+    (tmp_path / "r.rrd").write_bytes(b"RRF2\0\0\0\0" + bytes(range(200)))
+    (tmp_path / "d").mkdir()
+    for name, needle in (
+        ("run.toml", "a scenario file, not a sweep spec"),
+        ("r.rrd", "is a Rerun recording, not a sweep spec"),
+        ("d", "is a directory"),
+    ):
+        argv = ["sweep", str(tmp_path / name), "--out", str(tmp_path / "o")]
+        assert cli.main(argv) == 2
+        _sweep_error(capsys, needle)
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(SystemExit) as e:
+        cli.main(["sweep", "x.toml", "--out", "o", "--backend", "lcal"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("khr3hv sweep: error: argument --backend: invalid choice")
+    assert "(did you mean 'local'?)" in err
 
 
 @pytest.mark.slow  # ~20 s, mostly starting Ray
@@ -364,7 +620,7 @@ TINY = "[base]\nduration = 0.1\n"
 
 def _sweep_error(capsys, *needles):
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err, err
+    assert err.startswith("khr3hv sweep: error: ") and "\n" not in err, err
     for n in needles:
         assert n in err, err
 
