@@ -68,9 +68,39 @@ def register(subparsers) -> None:
     p.set_defaults(func=_fit)
 
 
-def _err(msg: str) -> int:
-    print(f"error: {msg}", file=sys.stderr)
+def _err(msg: str, cmd: str) -> int:
+    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
     return 2
+
+
+def _input(path: str, what: str, expected: str) -> None:
+    """Refuse, with one short line, an input that is a directory or a binary
+    file where a CSV is read (its header would be printed as garbage)."""
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{what} {path!r} is a directory: pass a {expected} file")
+    if p.suffix.lower() != ".csv" and expected != "force/voltage CSV":
+        return  # .npz, .rrd: their readers say what is wrong
+    try:
+        with open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return  # the reader reports it
+    bad = [head.find(b"\0")]
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        if e.start < len(head) - 3:  # not a character cut by the 4096 bytes
+            bad.append(e.start)
+    bad = min((b for b in bad if b >= 0), default=-1)
+    if bad >= 0:
+        hint = (
+            "; a recording is read with `khr3hv inspect`" if head[:3] == b"RRF" else ""
+        )
+        raise ValueError(
+            f"{what} {path!r} is not a text file (byte {bad}): expected a "
+            f"{expected}{hint}"
+        )
 
 
 def _new(path: str | None, what: str, image: bool = False) -> None:
@@ -108,7 +138,7 @@ def _new(path: str | None, what: str, image: bool = False) -> None:
         raise ValueError(f"{what} {path!r}: {e.strerror}") from None
 
 
-def _write_all(writers) -> int | None:
+def _write_all(writers, cmd: str) -> int | None:
     """Run (path, write) in order; on an OSError (or Ctrl-C, re-raised)
     remove the files written so far (all new: _new checked) and return the
     error's exit status."""
@@ -125,7 +155,7 @@ def _write_all(writers) -> int | None:
         if not isinstance(e, OSError):
             raise
         where = e.filename or path
-        return _err(f"cannot write {where!r}: {e.strerror or e}; nothing written")
+        return _err(f"cannot write {where!r}: {e.strerror or e}; nothing written", cmd)
     return None
 
 
@@ -170,7 +200,7 @@ def _record(args) -> int:
     if args.duration is not None and not (
         math.isfinite(args.duration) and args.duration > 0
     ):
-        return _err(f"--duration = {args.duration}: must be > 0 s")
+        return _err(f"--duration = {args.duration}: must be > 0 s", "record")
     try:
         _new(args.out, "output file")
         rec, on_row = _rerun_sink(args.rerun) if args.rerun else (None, None)
@@ -199,7 +229,7 @@ def _record(args) -> int:
         # and its count
         stats.rows = analyzer.count_rows(args.out)
     except (OSError, ValueError) as e:
-        return _err(str(e))
+        return _err(str(e), "record")
     print(
         f"{stats.rows} rows written to {args.out}; {stats.malformed} malformed "
         "lines skipped",
@@ -209,7 +239,8 @@ def _record(args) -> int:
         print(f"  malformed: {ex!r}", file=sys.stderr)
     if stats.disconnected:
         print(
-            f"error: {stats.error}; the {stats.rows} rows so far are kept",
+            f"khr3hv record: error: {stats.error}; the {stats.rows} rows so far "
+            "are kept",
             file=sys.stderr,
         )
         return 1
@@ -225,13 +256,16 @@ def _analyze(args) -> int:
         params = sensor_params(args.sensor)
         items = []
         for path in [args.log] + ([args.compare] if args.compare else []):
+            _input(path, "log", "sensor log CSV")
             log = analyzer.load(path)
             an = analyzer.analyze(
                 log, v_contact=args.v_contact, v_ref=args.v_ref, params=params
             )
             items.append((log, an))
+    except UnicodeDecodeError as e:
+        return _err(f"{path}: not UTF-8 text (byte {e.start})", "analyze")
     except (OSError, ValueError) as e:
-        return _err(str(e))
+        return _err(str(e), "analyze")
     out = {}
     for log, an in items:
         s = an.summary()
@@ -259,7 +293,7 @@ def _analyze(args) -> int:
         writers.append((args.json, write_json))
     if args.plot:
         writers.append((args.plot, lambda: analyzer.plot(items, args.plot)))
-    failed = _write_all(writers)
+    failed = _write_all(writers, "analyze")
     if failed is not None:
         return failed
     if args.plot:
@@ -275,18 +309,22 @@ def _fit(args) -> int:
         _new(args.plot, "plot file", image=True)
         _new(args.json, "json file")
         base = sensor_params(args.sensor)
+        _input(args.data, "data", "force/voltage CSV")
         data = fit.load_data(args.data)
         free = tuple(s.strip() for s in args.free.split(",")) if args.free else None
         res = fit.fit(data, base, free)
+    except UnicodeDecodeError as e:
+        return _err(f"{args.data}: not UTF-8 text (byte {e.start})", "fit")
     except (OSError, ValueError) as e:
-        return _err(str(e))
+        return _err(str(e), "fit")
     print(res.report())
     bad = res.not_finite()
     if bad:
         # an undetermined fit: writing it would pass +-inf on as a preset
         return _err(
             f"the fit is not determined ({bad}); nothing written: give data "
-            "that constrains every free field, or fewer --free fields"
+            "that constrains every free field, or fewer --free fields",
+            "fit",
         )
     comments = [
         f"khr3hv fit of {Path(args.data).name} ({res.kind}): "
@@ -320,7 +358,7 @@ def _fit(args) -> int:
         writers.append((args.plot, lambda: fit.plot(res, data, args.plot)))
     if args.json:
         writers.append((args.json, write_json))
-    failed = _write_all(writers)
+    failed = _write_all(writers, "fit")
     if failed is not None:
         return failed
     if args.out:

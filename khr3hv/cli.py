@@ -1,10 +1,14 @@
 """The `khr3hv` command: each subcommand lives in its own module, which adds
 itself to the parser with `register(subparsers)` and keeps heavy imports inside
-its handler so that `khr3hv --help` stays fast."""
+its handler so that `khr3hv --help` stays fast.
+
+Every error a command reports, argparse's included, is one line on stderr
+starting `khr3hv CMD: error:`, and exits with status 2."""
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import sys
 
@@ -18,10 +22,37 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def did_you_mean(word: str, choices) -> str:
+    """ " (did you mean 'x'?)" for a near miss among choices, else ""."""
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with a suggestion for a mistyped choice or option; its
+    subcommand parsers are of this class too (prog "khr3hv CMD")."""
+
+    def _check_value(self, action, value):
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(repr, action.choices))
+            raise argparse.ArgumentError(
+                action,
+                f"invalid choice: {value!r}{did_you_mean(value, action.choices)}"
+                f"; choose from {choices}",
+            )
+
+    def unknown_options(self, extra: list[str]) -> None:
+        """Exit with an error naming the first unrecognized argument."""
+        opts = [s for a in self._actions for s in a.option_strings]
+        first = extra[0]
+        hint = did_you_mean(first.split("=", 1)[0], opts) if first[:1] == "-" else ""
+        self.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
+
+
+def build_parser() -> Parser:
     import khr3hv
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="khr3hv",
         description="KHR-3HV biped on soft, uneven ground with FlexiForce feet.",
     )
@@ -29,11 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
+    parser.commands = sub.choices  # name -> its parser, for its errors
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        # reported by the command's parser, so the prefix names the command
+        parser.commands[args.command].unknown_options(extra)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from khr3hv.cli import did_you_mean
 from khr3hv.sweep import MANIFEST, SUMMARY_FILES, SpecError, atomic_write
 
 LABELS = {
@@ -23,7 +24,10 @@ def _axes(params: list[str], d: dict, x: str | None, y: str | None):
     varied = [p for p in params if len(set(map(str, d[p]))) > 1]
     for name, v in (("--x", x), ("--y", y)):
         if v is not None and v not in params:
-            raise SpecError(f"{name} = {v!r} is not a swept field; allowed: {params}")
+            raise SpecError(
+                f"{name} = {v!r} is not a swept field{did_you_mean(v, params)}; "
+                f"allowed: {params}"
+            )
     x = x or (varied[0] if varied else None)
     if y is None:
         rest = [p for p in varied if p != x]
@@ -37,11 +41,13 @@ def plot(
     x: str | None = None,
     y: str | None = None,
     metrics: list[str] | tuple[str, ...] = ("success_rate", "speed_mean_mps"),
+    force: bool = False,
 ) -> list[Path]:
     """One PNG per metric in DIR/plots: a heatmap over (x, y) when both axes
     are grid-like, a scatter when the points are random samples, a line over
     x alone for a one-field sweep. Points that share (x, y) but differ in
-    other fields are averaged. Returns the files written."""
+    other fields are averaged. Existing plots of these metrics are replaced
+    only with force. Returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -50,17 +56,48 @@ def plot(
 
     out = Path(out)
     man = out / MANIFEST
-    if not man.exists():
-        raise FileNotFoundError(f"{out} is not a sweep directory (no {MANIFEST})")
+    if not out.is_dir():
+        what = "does not exist" if not out.exists() else "is a file"
+        raise FileNotFoundError(
+            f"{str(out)!r} {what}: pass the --out DIR of a `khr3hv sweep`"
+        )
+    if not man.is_file():
+        raise FileNotFoundError(
+            f"{str(out)!r} is not a sweep directory (no {MANIFEST})"
+        )
     if not (out / SUMMARY_FILES[0]).exists():
         raise FileNotFoundError(f"{out} has no {SUMMARY_FILES[0]}: finish the sweep")
-    params = json.loads(man.read_text())["params"]
-    d = pq.read_table(out / SUMMARY_FILES[0]).to_pydict()
+    try:
+        params = json.loads(man.read_text(encoding="utf-8"))["params"]
+        if not isinstance(params, list):
+            raise TypeError
+    except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError):
+        raise SpecError(
+            f"{str(man)!r} is not a khr3hv sweep manifest (unreadable, or no "
+            "params list)"
+        ) from None
+    try:
+        d = pq.read_table(out / SUMMARY_FILES[0]).to_pydict()
+    except (OSError, ValueError) as e:  # pyarrow's ArrowInvalid is a ValueError
+        why = str(e).strip().splitlines()[0][:160] if str(e).strip() else type(e)
+        raise SpecError(
+            f"{str(out / SUMMARY_FILES[0])!r} is not a readable Parquet table "
+            f"({why}): rerun the sweep to rebuild it"
+        ) from None
     for m in metrics:
         if m not in d or m in params or m == "point_id":
             allowed = [c for c in d if c not in params and c != "point_id"]
-            raise SpecError(f"metric {m!r} is not a summary column; allowed: {allowed}")
+            raise SpecError(
+                f"metric {m!r} is not a summary column{did_you_mean(m, allowed)}; "
+                f"allowed: {allowed}"
+            )
     x, y = _axes(params, d, x, y)
+    clash = [f"{m}.png" for m in metrics if (out / "plots" / f"{m}.png").exists()]
+    if clash and not force:
+        raise SpecError(
+            f"{str(out / 'plots')!r} already holds {', '.join(clash)}: pass "
+            "--force to replace them"
+        )
     (out / "plots").mkdir(exist_ok=True)
     files = []
     for m in metrics:

@@ -26,7 +26,12 @@ def register(subparsers) -> None:
         "--policy", default="table2", choices=POLICIES, help="who acts (table2)"
     )
     p.add_argument(
-        "--time-limit", type=float, default=10.0, help="episode length [s] (10)"
+        "--duration",
+        "--time-limit",  # envs.load's name for it
+        dest="time_limit",
+        type=float,
+        default=10.0,
+        help="episode length [s] (10; also --time-limit)",
     )
     p.set_defaults(func=handler)
 
@@ -55,7 +60,7 @@ def display_problem(environ=None, platform: str | None = None) -> str | None:
 def handler(args: argparse.Namespace) -> int:
     problem = display_problem()
     if problem:
-        print(f"khr3hv view: {problem}", file=sys.stderr)
+        print(f"khr3hv view: error: {problem}", file=sys.stderr)
         return 2
     from khr3hv import envs
 
@@ -64,7 +69,7 @@ def handler(args: argparse.Namespace) -> int:
             args.env, terrain=args.terrain, seed=args.seed, time_limit=args.time_limit
         )
     except ValueError as e:
-        print(f"khr3hv view: {e}", file=sys.stderr)
+        print(f"khr3hv view: error: {e}", file=sys.stderr)
         return 2
     if args.policy == "random":
         policy = envs.RandomPolicy(env, seed=args.seed)
@@ -75,6 +80,9 @@ def handler(args: argparse.Namespace) -> int:
     try:
         viewer.launch(env, policy=policy)
     except RuntimeError as e:
-        print(f"khr3hv view: the viewer could not open a window: {e}", file=sys.stderr)
+        print(
+            f"khr3hv view: error: the viewer could not open a window: {e}",
+            file=sys.stderr,
+        )
         return 1
     return 0

@@ -444,9 +444,9 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
 WALK = str(EXAMPLES / "analyzer_walk_synthetic.csv")
 
 
-def _analyze_error(capsys, *needles):
+def _analyze_error(capsys, *needles, cmd="analyze"):
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: ") and "\n" not in err, err
+    assert err.startswith(f"khr3hv {cmd}: error: ") and "\n" not in err, err
     for n in needles:
         assert n in err, err
 
@@ -513,7 +513,7 @@ def test_fit_refuses_an_unknown_plot_suffix(tmp_path, capsys):
     out = tmp_path / "p.toml"
     argv = ["fit", data, "--out", str(out), "--plot", str(tmp_path / "f.txt")]
     assert cli.main(argv) == 2
-    _analyze_error(capsys, "unknown image type '.txt'")
+    _analyze_error(capsys, "unknown image type '.txt'", cmd="fit")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -542,3 +542,21 @@ def test_analyze_refuses_a_directory_we_may_not_write(tmp_path, monkeypatch, cap
         assert cli.main(["analyze", WALK, opt, str(ro / name)]) == 2
         _analyze_error(capsys, "is not writable")
     assert list(ro.iterdir()) == []
+
+
+@pytest.mark.parametrize("cmd", ["analyze", "fit"])
+def test_a_file_the_command_does_not_read_is_one_line(tmp_path, capsys, cmd):
+    from khr3hv import cli
+
+    (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00" + bytes(range(256)) * 8)
+    (tmp_path / "r.rrd").write_bytes(b"RRF2\0\0\0\0" + bytes(range(256)))
+    (tmp_path / "d.csv").mkdir()
+    cases = [
+        ("bin.csv", "is not a text file (byte 0)"),
+        ("d.csv", "is a directory"),
+    ]
+    if cmd == "fit":
+        cases.append(("r.rrd", "a recording is read with `khr3hv inspect`"))
+    for name, needle in cases:
+        assert cli.main([cmd, str(tmp_path / name)]) == 2, name
+        _analyze_error(capsys, needle, cmd=cmd)

@@ -82,12 +82,14 @@ def test_toml_scenario(tmp_path):
         (["--duration", "-1"], "--duration"),
         (["--terrain", "lava"], "--terrain"),
         (["--vref", "7"], "--vref"),
+        (["--v-ref", "7"], "--v-ref"),
         (["--controller", "dance"], "--controller"),
     ],
 )
 def test_bad_option_is_named(tmp_path, args, named):
     r = khr3hv("run", "--no-rerun", *args, cwd=tmp_path)
     assert r.returncode == 2 and named in r.stderr, r.stderr
+    assert r.stderr.startswith("khr3hv run: error: "), r.stderr
     assert not (tmp_path / "runs").exists()
 
 
@@ -95,3 +97,43 @@ def test_bad_toml_field_is_named(tmp_path):
     (tmp_path / "s.toml").write_text("[run]\ndurration = 1.0\n")
     r = khr3hv("run", "s.toml", "--no-rerun", cwd=tmp_path)
     assert r.returncode == 2 and "durration" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "prefix", "needle"),
+    [
+        (["run", "--seed", "x"], "khr3hv run", "--seed"),
+        (["run", "--durration", "1"], "khr3hv run", "did you mean '--duration'?"),
+        (["sweep", "s.toml"], "khr3hv sweep", "--out"),
+        (["sweep", "none.toml", "--out", "o"], "khr3hv sweep", "does not exist"),
+        (["sweep-plot", "nowhere"], "khr3hv sweep-plot", "does not exist"),
+        (["sweep-plot", "d", "--forse"], "khr3hv sweep-plot", "'--force'"),
+        (["inspect", "none.rrd"], "khr3hv inspect", "does not exist"),
+        (["view", "--env", "wlak"], "khr3hv view", "did you mean 'walk'?"),
+        (["analyze", "none.csv"], "khr3hv analyze", "none.csv"),
+        (["analyze", "x.csv", "--vref", "1"], "khr3hv analyze", "--v-ref"),
+        (["fit", "none.csv"], "khr3hv fit", "none.csv"),
+        (["record", "--port", "/dev/null"], "khr3hv record", "--out"),
+        (["rn"], "khr3hv", "did you mean 'run'?"),
+    ],
+)
+def test_every_error_has_the_command_prefix(tmp_path, args, prefix, needle):
+    r = khr3hv(*args, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    last = r.stderr.strip().splitlines()[-1]  # after argparse's usage lines
+    assert last.startswith(f"{prefix}: error: ") and needle in last, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_one_spelling_per_option():
+    from khr3hv.cli import build_parser
+
+    p = build_parser()
+    # --v-ref in run and analyze; run keeps --vref, its old spelling
+    assert p.parse_args(["run", "--v-ref", "0.7"]).vref == 0.7
+    assert p.parse_args(["run", "--vref", "0.7"]).vref == 0.7
+    assert p.parse_args(["analyze", "x.csv", "--v-ref", "0.7"]).v_ref == 0.7
+    # --duration in run, record and view; view keeps --time-limit
+    for flag in ("--duration", "--time-limit"):
+        assert p.parse_args(["view", "--env", "walk", flag, "2"]).time_limit == 2.0
+    assert p.parse_args(["sweep-plot", "d", "--force"]).force

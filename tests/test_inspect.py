@@ -202,3 +202,13 @@ def test_plots_dir_that_cannot_be_written_refused(run_dir, tmp_path, capfd):
         assert err.startswith("khr3hv inspect: error: --plots") and needle in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
     assert (tmp_path / "afile").read_text() == "mine"
+
+
+def test_mistyped_option_names_the_command(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["inspect", str(tmp_path / "r.rrd"), "--jsn"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == (
+        "khr3hv inspect: error: unrecognized arguments: --jsn (did you mean '--json'?)"
+    )
