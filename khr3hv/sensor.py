@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass
 
 import mujoco
@@ -82,10 +83,16 @@ class SensorParams:
             if isinstance(x, bool) or not isinstance(x, int | float):
                 raise ValueError(f"sensor field {f.name!r} must be a number, got {x!r}")
             zero_ok = f.name in ("bs", "kn", "pi")
+            rng = "[0, inf)" if zero_ok else "(0, inf)"
             if not math.isfinite(x) or (x < 0 if zero_ok else x <= 0):
-                rng = "[0, inf)" if zero_ok else "(0, inf)"
                 raise ValueError(
                     f"sensor field {f.name!r} = {x!r} is out of range; allowed {rng}"
+                )
+            if 0 < abs(x) < sys.float_info.min:
+                # the plugin's strtod refuses a subnormal too (ERANGE)
+                raise ValueError(
+                    f"sensor field {f.name!r} = {x!r} is out of range: below the "
+                    f"smallest normal double {sys.float_info.min:g}; allowed {rng}"
                 )
         if self.rmin >= self.r0:
             raise ValueError(

@@ -1,6 +1,7 @@
 """The khr3hv.flexiforce plugin against independent oracles."""
 
 import math
+import sys
 import time
 
 import mujoco
@@ -361,6 +362,13 @@ BAD = [
     ("circuit", "bridge", "'divider', 'inverting'"),
     ("rf", "1e4", "belongs to circuit 'inverting'"),
     ("rmin", "2e6", "(0, r0)"),
+    # subnormal: strtod says ERANGE; not "not a number"
+    ("ms", "1e-320", "'1e-320' is out of range: below the smallest normal double"),
+    ("bs", "1e-320", "out of range: below the smallest normal double"),
+    ("ks", "1e400", "'1e400' is out of range: beyond the largest double"),
+    # blank is not the default (an empty value cannot be told from no key)
+    ("young", " ", "'young' is empty"),
+    ("ks", " \t", "'ks' is empty"),
 ]
 
 
@@ -411,6 +419,15 @@ def test_missing_site_fails():
 def test_python_params_validate(field, value):
     with pytest.raises(ValueError, match=field):
         sensor.SensorParams(**{field: value})
+
+
+@pytest.mark.parametrize("field", ["ms", "bs", "ks"])
+def test_subnormal_refused_in_python_as_in_the_plugin(field):
+    with pytest.raises(ValueError, match=f"'{field}' = 1e-320 is out of range") as e:
+        sensor.SensorParams(**{field: 1e-320})
+    assert "smallest normal double" in str(e.value)
+    # the smallest normal double itself is a number like any other
+    assert sensor.SensorParams(pi=sys.float_info.min).pi == sys.float_info.min
 
 
 def test_python_params_replace_rejects_unknown_field():

@@ -12,6 +12,7 @@
 // term; check_dynamics keeps their number small.
 
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -177,13 +178,36 @@ static int parse_params(const mjModel* m, int instance, Params* p, char* err,
     char* end = NULL;
     errno = 0;
     double x = strtod(s, &end);
-    while (end && (*end == ' ' || *end == '\t')) end++;
     const char* range = k->lo_inclusive ? "[0, inf)" : "(0, inf)";
-    if (end == s || (end && *end) || errno == ERANGE) {
+    // an empty value reads as no key at all (MuJoCo stores both as ""), so
+    // only a blank one can be told apart: it is not the default either
+    if (s[strspn(s, " \t")] == '\0') {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key '%s' is empty; give a number in %s, "
+               "or leave the key out for its default",
+               k->key, range);
+      return -1;
+    }
+    if (end != s) {
+      while (*end == ' ' || *end == '\t') end++;
+    }
+    if (end == s || *end) {
       snprintf(err, errsz,
                "khr3hv.flexiforce: key '%s' is '%s', not a number; allowed "
                "range %s",
                k->key, s, range);
+      return -1;
+    }
+    // strtod flags under- and overflow with ERANGE; a subnormal result is
+    // refused as the Python side refuses it (it would cost precision)
+    if (errno == ERANGE || (x != 0 && fabs(x) < DBL_MIN)) {
+      snprintf(err, errsz,
+               "khr3hv.flexiforce: key '%s' = '%s' is out of range: %s; "
+               "allowed range %s",
+               k->key, s,
+               fabs(x) < 1 ? "below the smallest normal double 2.22507e-308"
+                           : "beyond the largest double",
+               range);
       return -1;
     }
     if (!isfinite(x) || (k->lo_inclusive ? x < k->lo : x <= k->lo)) {
