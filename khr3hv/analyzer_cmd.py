@@ -9,6 +9,8 @@ import os
 import sys
 from pathlib import Path
 
+from khr3hv.cli import did_you_mean
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -161,7 +163,7 @@ def _write_all(writers, cmd: str) -> int | None:
 
 def sensor_params(spec: str | None):
     """A preset name or a .toml file (khr3hv.fit.load_sensor_toml)."""
-    from khr3hv.sensor import SensorParams, preset
+    from khr3hv.sensor import PRESETS, SensorParams, preset
 
     if spec is None:
         return SensorParams()
@@ -169,6 +171,11 @@ def sensor_params(spec: str | None):
         from khr3hv.fit import load_sensor_toml
 
         return load_sensor_toml(spec)
+    if spec not in PRESETS:
+        raise ValueError(
+            f"--sensor = {spec!r} is unknown{did_you_mean(spec, PRESETS)}: must be "
+            f"one of {sorted(PRESETS)} or a sensor .toml file"
+        )
     return preset(spec)
 
 
@@ -184,7 +191,10 @@ def _rerun_sink(target: str):
         _new(target, "Rerun file")
         rec.save(target)
     else:
-        raise ValueError(f"--rerun {target!r}: allowed 'spawn', 'connect', FILE.rrd")
+        hint = did_you_mean(target, ("spawn", "connect"))
+        raise ValueError(
+            f"--rerun {target!r}{hint}: allowed 'spawn', 'connect', FILE.rrd"
+        )
 
     def on_row(t: float, vl: float, vr: float) -> None:
         rec.set_time("time", duration=t)
@@ -312,6 +322,12 @@ def _fit(args) -> int:
         _input(args.data, "data", "force/voltage CSV")
         data = fit.load_data(args.data)
         free = tuple(s.strip() for s in args.free.split(",")) if args.free else None
+        for k in free or ():
+            if k not in fit.BOUNDS:
+                raise ValueError(
+                    f"--free field {k!r} is unknown{did_you_mean(k, fit.BOUNDS)}; "
+                    f"allowed: {', '.join(sorted(fit.BOUNDS))}"
+                )
         res = fit.fit(data, base, free)
     except UnicodeDecodeError as e:
         return _err(f"{args.data}: not UTF-8 text (byte {e.start})", "fit")

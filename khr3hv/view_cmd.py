@@ -7,6 +7,8 @@ import argparse
 import os
 import sys
 
+from khr3hv.cli import did_you_mean
+
 ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
 POLICIES = ("table2", "open-loop", "random")
 
@@ -62,8 +64,16 @@ def handler(args: argparse.Namespace) -> int:
     if problem:
         print(f"khr3hv view: error: {problem}", file=sys.stderr)
         return 2
-    from khr3hv import envs
+    from khr3hv import envs, terrains
 
+    if not args.terrain.endswith(".toml") and args.terrain not in terrains.PRESETS:
+        print(
+            f"khr3hv view: error: --terrain = {args.terrain!r} is unknown"
+            f"{did_you_mean(args.terrain, terrains.names())}: must be a .toml file "
+            f"or one of {terrains.names()}",
+            file=sys.stderr,
+        )
+        return 2
     try:
         env = envs.load(
             args.env, terrain=args.terrain, seed=args.seed, time_limit=args.time_limit

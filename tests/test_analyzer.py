@@ -560,3 +560,23 @@ def test_a_file_the_command_does_not_read_is_one_line(tmp_path, capsys, cmd):
     for name, needle in cases:
         assert cli.main([cmd, str(tmp_path / name)]) == 2, name
         _analyze_error(capsys, needle, cmd=cmd)
+
+
+def test_mistyped_values_suggest(tmp_path, capsys):
+    from khr3hv import cli
+
+    data = str(EXAMPLES / "fit_static_synthetic.csv")
+    cases = [
+        (["analyze", WALK, "--sensor", "a201-khr3h"], "analyze", "'a201-khr3hv'"),
+        (["fit", data, "--free", "r0,p"], "fit", "--free field 'p' is unknown"),
+        (
+            ["record", "--port", "/dev/null", "--out", str(tmp_path / "r.csv")]
+            + ["--rerun", "spwan"],
+            "record",
+            "(did you mean 'spawn'?)",
+        ),
+    ]
+    for argv, cmd, needle in cases:
+        assert cli.main(argv) == 2, argv
+        _analyze_error(capsys, needle, cmd=cmd)
+    assert list(tmp_path.iterdir()) == []

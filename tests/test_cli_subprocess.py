@@ -137,3 +137,14 @@ def test_one_spelling_per_option():
     for flag in ("--duration", "--time-limit"):
         assert p.parse_args(["view", "--env", "walk", flag, "2"]).time_limit == 2.0
     assert p.parse_args(["sweep-plot", "d", "--force"]).force
+
+
+def test_view_suggests_a_terrain(monkeypatch, capsys):
+    from khr3hv.cli import main
+
+    monkeypatch.setenv("DISPLAY", ":0")  # past the display check, no window
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    assert main(["view", "--env", "walk", "--terrain", "smoth-soft"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("khr3hv view: error: --terrain = 'smoth-soft'"), err
+    assert "(did you mean 'smooth-soft'?)" in err and "\n" not in err
