@@ -854,11 +854,12 @@ def handle(args: argparse.Namespace) -> int:
             code = None
         if stop.signum is not None:
             stop.shield()
-            print(
-                f"khr3hv run: interrupted ({signal.Signals(stop.signum).name}); "
-                "its temporary files were removed",
-                file=sys.stderr,
-            )
+            name = signal.Signals(stop.signum).name
+            if code == 0:  # swallowed until the output was in place
+                done = f"{str(out)!r} was written before it stopped"
+            else:
+                done = "its temporary files were removed"
+            print(f"khr3hv run: interrupted ({name}); {done}", file=sys.stderr)
             return stop.code
     return code
 

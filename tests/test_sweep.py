@@ -706,3 +706,34 @@ def test_out_in_a_directory_we_may_not_write_refused(tmp_path, monkeypatch, caps
         assert cli.main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 2
         _sweep_error(capsys, "is not writable")
     assert list(ro.iterdir()) == []
+
+
+@pytest.mark.parametrize("how", ["wrapped", "swallowed"])
+def test_signal_a_library_wraps_or_swallows_still_stops(tmp_path, monkeypatch, how):
+    """The exit code comes from the signal received, not from the exception
+    that reaches the command: an error a library made of it, or none."""
+    from khr3hv import cli
+
+    spec = write(
+        tmp_path, "chunk_size = 1\n[base]\nduration = 0.05\n[grid]\nseed = [1, 2]\n"
+    )
+    real = sweep.run_chunk
+
+    def run_chunk(episodes, threads=1, *, on_tick=None):
+        cols = real(episodes, threads, on_tick=on_tick)
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler raises here
+        except KeyboardInterrupt as e:
+            if how == "wrapped":
+                raise RuntimeError("a library's error") from e
+        return cols
+
+    monkeypatch.setattr(sweep, "run_chunk", run_chunk)
+    out = tmp_path / "out"
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(sweep_cmd(spec, out)) == 128 + signal.SIGTERM
+    # swallowed: the chunk it was in is saved, the next one is not started
+    done = sorted(p.name for p in (out / "chunks").glob("chunk-*.parquet"))
+    assert done == ([] if how == "wrapped" else ["chunk-000000.parquet"])
+    assert signal.getsignal(signal.SIGTERM) == before  # handlers restored
