@@ -46,9 +46,9 @@ _ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
 class GaitConfig:
     """Parameters of the leg-motion primitive and the step sequence (SI).
 
-    Defaults are quasi-static (REFERENCE section 5: shift the centre of mass,
-    lift, swing, put down); reasons in docs/gait.md. None depends on the
-    ground.
+    Defaults are quasi-static (docs/references.md, gait references: shift
+    the centre of mass, lift, swing, put down); reasons in docs/gait.md.
+    None depends on the ground.
     """
 
     n_steps: int = 8  # N foot-steps before the closing step

@@ -2,7 +2,7 @@
 each foot sensor's readout voltage V_out once per control period.
 
 Defaults: 10 bit over 0..5 V (Arduino Uno; the RCB-3 read its AD as 1024
-counts over 5 V, REFERENCE section 2), 10 ms period. Optional Gaussian noise
+counts over 5 V, docs/references.md), 10 ms period. Optional Gaussian noise
 [V] is added before quantisation; each simulation of a batch draws from its
 own seed, so an episode's noise does not depend on the batch it runs in.
 """

@@ -107,7 +107,7 @@ STABLE_CTRL = POSES["stable"]
 # Heights [m] on a flat floor at z = 0, settled (the keyframes' qpos).
 STANDING_HEIGHT = 0.29174  # torso origin in "stable"
 ZERO_POSE_HEIGHT = 0.29584  # torso origin in "zero", legs straight
-ROBOT_HEIGHT = 0.405  # top of the head in "zero" (REFERENCE: about 0.40 m)
+ROBOT_HEIGHT = 0.405  # top of the head in "zero" (about 0.40 m: docs/references.md)
 
 # Feet: one sensor pad under each sole, or four (toe/heel x inner/outer).
 FOOT_SIZE = (0.108, 0.072)  # sole length x width [m]

@@ -29,7 +29,7 @@ def test_no_display_fails_clearly(monkeypatch, capsys):
     monkeypatch.setattr(sys, "platform", "linux")
     assert cli.main(["view", "--env", "walk"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("khr3hv view: no display")
+    assert err.startswith("khr3hv view: error: no display")
 
 
 def test_env_and_policy_choices(capsys):
@@ -70,4 +70,4 @@ def test_unreachable_display_fails_clearly():
         timeout=120,
     )
     assert p.returncode == 1, p.stderr
-    assert "khr3hv view: the viewer could not open a window" in p.stderr
+    assert "khr3hv view: error: the viewer could not open a window" in p.stderr

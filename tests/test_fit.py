@@ -214,7 +214,7 @@ def test_time_series_work_is_bounded(tmp_path, capsys, name, t_of):
     out = tmp_path / "p.toml"
     assert cli.main(["fit", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("error: t_s spans") and "\n" not in err
+    assert err.startswith("khr3hv fit: error: t_s spans") and "\n" not in err
     assert time.perf_counter() - t0 < 10 and not out.exists()
     with pytest.raises(ValueError, match="RK4 steps"):
         d = fit.load_data(path)

@@ -108,7 +108,7 @@ def test_standing_height_and_robot_height():
     head = m.geom("head_collision")
     top = d.geom_xpos[head.id][2] + head.size[0]
     assert top == pytest.approx(robot.ROBOT_HEIGHT, abs=0.005)
-    assert 0.38 < top < 0.42  # REFERENCE: about 0.40 m
+    assert 0.38 < top < 0.42  # about 0.40 m (docs/references.md)
     for key, height in (
         ("zero", robot.ZERO_POSE_HEIGHT),
         ("stable", robot.STANDING_HEIGHT),
