@@ -123,7 +123,7 @@ QUAD_PADS = ("toe_inner", "toe_outer", "heel_inner", "heel_outer")
 # Height fields: a box pad over many cells makes more than MuJoCo's 50
 # contacts per geom pair, and the kept subset changes from step to step; the
 # sole is sampled there by sphere points (docs/terrains.md).
-SOLE_POINTS = (7, 5)  # fore-aft x lateral, over a single pad
+SOLE_POINTS = (4, 3)  # fore-aft x lateral, over a single pad
 QUAD_POINTS = (2, 2)  # per quad pad
 SOLE_POINT_RADIUS = 0.002  # [m]
 # Collision bits (contype/conaffinity): robot geoms 1; pads 4 (flat ground);

@@ -1,17 +1,24 @@
-"""Closed-loop sweep throughput against bare Batch.step and against a plain
-per-simulation Python loop, measured side by side in one run on one scene.
+"""Closed-loop episode throughput on smooth and rough ground, measured side
+by side in one run.
+
+For each ground (default smooth-hard and non-smooth-hard), nsim episodes with
+the episode seeds 0..nsim-1 (on rough ground each its own height field):
 
 - closed loop: khr3hv.episode.run (Batch on threads, plugin sensors, MCU and
-  the table2 controller stepping all simulations at once every 10 ms);
-- bare: Batch.step(nstep=10) of the same model with fixed controls (the
-  stable pose), the same number of calls;
-- Python loop: each simulation on its own MjData with mj_step, its own MCU
-  and table2 controller (nsim = 1), one after the other.
+  the table2 controller stepping all simulations every 10 ms);
+- bare batch: Batch.step(nstep=10) of the same models (terrains.make_batch:
+  one model per height field) with fixed controls, the same number of calls;
+- Python loop: each simulation on its own MjData and model with mj_step, its
+  own MCU and table2 controller (nsim = 1), one after the other;
+- one thread of bare mj_step on the same scene, standing: the reference for
+  the per-thread efficiency = closed-loop steps/s per thread / that rate.
 
 Throughput is simulated physics steps per second over all simulations.
-Targets: closed / bare >= 0.8, closed / Python loop >= 3.
+Targets: rough closed loop >= 0.5 x smooth closed loop; on rough ground the
+batch at least as fast as the Python loop.
 
     python scripts/bench_throughput.py [--nsim 16] [--duration 2] [--threads 0]
+        [--terrains smooth-hard non-smooth-hard]
 """
 
 from __future__ import annotations
@@ -30,10 +37,15 @@ from khr3hv.sensor import OUTPUTS
 _V = OUTPUTS.index("V_out")
 
 
-def python_loop(cfg: episode.EpisodeConfig, seeds, nstep: int, nticks: int) -> None:
-    model = scene.build_model(terrain=terrains.get(cfg.terrain))
-    adr = [model.sensor(n).adr[0] + _V for n in robot.sensor_names()]
-    for s in seeds:
+def grounds(cfg: episode.EpisodeConfig, seeds) -> list:
+    t = terrains.get(cfg.terrain)
+    return [terrains.replace(t, seed=s) for s in seeds]
+
+
+def python_loop(cfg, seeds, nstep: int, nticks: int) -> None:
+    for s, t in zip(seeds, grounds(cfg, seeds), strict=True):
+        model = scene.build_model(terrain=t)
+        adr = [model.sensor(n).adr[0] + _V for n in robot.sensor_names()]
         data = mujoco.MjData(model)
         robot.reset(model, data, "stable")
         ctl = controllers.make(cfg.controller, 1)
@@ -46,13 +58,33 @@ def python_loop(cfg: episode.EpisodeConfig, seeds, nstep: int, nticks: int) -> N
                 mujoco.mj_step(model, data)
 
 
-def bare(model: mujoco.MjModel, nsim: int, threads: int, nstep: int, nticks: int):
-    batch = mujoco.batch.Batch(model, nsim, threads)
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
+def bare(cfg, seeds, threads: int, nstep: int, nticks: int) -> None:
+    def build(t):
+        return scene.build_model(terrain=t)
+
+    batch = terrains.make_batch(build, grounds(cfg, seeds), nthread=threads)
+    key = mujoco.mj_name2id(batch.model, mujoco.mjtObj.mjOBJ_KEY, "stable")
     batch.reset(keyframe=key)
-    batch.bind("ctrl")[:] = model.key_ctrl[key]
+    batch.bind("ctrl")[:] = batch.model.key_ctrl[key]
     for _ in range(nticks):
         batch.step(nstep=nstep)
+
+
+def one_thread(cfg, nstep: int, nticks: int) -> float:
+    model = scene.build_model(terrain=terrains.get(cfg.terrain))
+    data = mujoco.MjData(model)
+    robot.reset(model, data, "stable")
+    n = nstep * nticks
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, data)
+    return n / (time.perf_counter() - t0)
+
+
+def timed(f, *args) -> float:
+    t0 = time.perf_counter()
+    f(*args)
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -60,41 +92,44 @@ def main() -> None:
     ap.add_argument("--nsim", type=int, default=16)
     ap.add_argument("--duration", type=float, default=2.0, help="simulated s")
     ap.add_argument("--threads", type=int, default=0, help="0: all cores")
-    ap.add_argument("--terrain", default="smooth-hard")
+    ap.add_argument("--terrains", nargs=2, default=["smooth-hard", "non-smooth-hard"])
     a = ap.parse_args()
     threads = a.threads or os.cpu_count() or 1
-    cfg = episode.EpisodeConfig(
-        terrain=a.terrain, duration=a.duration, perturb_xy=0, perturb_yaw=0
-    )
-    model = scene.build_model(terrain=terrains.get(a.terrain))
-    nstep = round(cfg.adc.period / model.opt.timestep)
-    nticks = round(a.duration / cfg.adc.period)
     seeds = list(range(a.nsim))
-    total = a.nsim * nticks * nstep
-
-    t0 = time.perf_counter()
-    episode.run(cfg, seeds, nthread=threads)
-    t_closed = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    bare(model, a.nsim, threads, nstep, nticks)
-    t_bare = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    python_loop(cfg, seeds, nstep, nticks)
-    t_loop = time.perf_counter() - t0
-
-    rate = {
-        k: total / t
-        for k, t in [("closed", t_closed), ("bare", t_bare), ("loop", t_loop)]
-    }
     print(
-        f"{a.nsim} sims x {a.duration:g} s on {a.terrain!r}, {threads} thread(s), "
-        f"{os.cpu_count()} cores, {total} steps each way"
+        f"{a.nsim} sims x {a.duration:g} s, {threads} thread(s), {os.cpu_count()} cores"
     )
-    print(f"closed loop (episode.run):  {rate['closed']:10.0f} steps/s")
-    print(f"bare Batch.step:            {rate['bare']:10.0f} steps/s")
-    print(f"Python loop with mj_step:   {rate['loop']:10.0f} steps/s")
-    print(f"closed / bare:  {rate['closed'] / rate['bare']:.2f} (target >= 0.8)")
-    print(f"closed / loop:  {rate['closed'] / rate['loop']:.2f} (target >= 3)")
+    print(
+        "| ground | closed loop steps/s | bare batch | Python loop "
+        "| batch / loop | 1-thread mj_step | per-thread efficiency |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    closed = {}
+    for name in a.terrains:
+        cfg = episode.EpisodeConfig(
+            terrain=name, duration=a.duration, perturb_xy=0, perturb_yaw=0
+        )
+        nstep = round(cfg.adc.period / 1e-3)
+        nticks = round(a.duration / cfg.adc.period)
+        total = a.nsim * nticks * nstep
+        rate = {
+            "closed": total / timed(lambda: episode.run(cfg, seeds, nthread=threads)),
+            "bare": total / timed(bare, cfg, seeds, threads, nstep, nticks),
+            "loop": total / timed(python_loop, cfg, seeds, nstep, nticks),
+            "one": one_thread(cfg, nstep, nticks),
+        }
+        closed[name] = rate["closed"]
+        print(
+            f"| {name} | {rate['closed']:.0f} | {rate['bare']:.0f} "
+            f"| {rate['loop']:.0f} | {rate['closed'] / rate['loop']:.2f} "
+            f"| {rate['one']:.0f} | {rate['closed'] / threads / rate['one']:.2f} |",
+            flush=True,
+        )
+    smooth, rough = a.terrains
+    print(
+        f"{rough} / {smooth} closed loop: {closed[rough] / closed[smooth]:.2f} "
+        "(target >= 0.5)"
+    )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,10 @@ CONTACT_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 # 11 ms limit cycle on the soft presets (damping b = k/10), at 7 and 10 ms
 # they stand still with 0.5-1 um penetration (docs/terrains.md).
 HFIELD_SOLREF = (0.01, 1.0)
+# Contact dimension on height fields: 3 (sliding friction only). The sole
+# points' spread gives the foot its torsional and rolling resistance; per
+# point they doubled the constraint rows (docs/performance.md)
+HFIELD_CONDIM = 3
 # Which robot geoms meet which ground (contype bits of the robot's geoms):
 # 1 every robot geom, 2 the soles' sphere points, 4 the foot pads.
 BOX_AFFINITY = 1 | 4  # flat pieces: the pads, not the points
@@ -548,6 +552,8 @@ class _Builder:
         )
         g.solref = list(HFIELD_SOLREF)
         g.conaffinity = HFIELD_AFFINITY
+        if HFIELD_CONDIM is not None:
+            g.condim = min(HFIELD_CONDIM, self.condim)
 
     def _geom(self, body, name, gtype, **kw):
         g = body.add_geom(name=name, type=gtype, **kw)

@@ -328,3 +328,22 @@ def test_foot_sinks_the_same_across_the_corridor(name, y):
     data = rest(block_scene(t, mass, half, xy=(0.1, y)))
     sink = half[2] - data.body("block").xpos[2]
     assert sink == pytest.approx(mass * G / t.stiffness, rel=0.10)
+
+
+def test_height_fields_meet_the_sole_points_with_sliding_friction():
+    """On a height field only the soles' sphere points touch (condim 3);
+    flat ground meets the pads with the friction's full condim 6."""
+    from khr3hv import robot, scene
+
+    rough = scene.build_model(terrain="non-smooth-hard")
+    hf = rough.geom("terrain_hfield")
+    assert hf.condim[0] == 3 and hf.conaffinity[0] & robot.POINT_BIT
+    assert not hf.conaffinity[0] & robot.PAD_BIT
+    npoints = sum(
+        1 for g in range(rough.ngeom) if rough.geom_contype[g] == robot.POINT_BIT
+    )
+    assert npoints == 2 * robot.SOLE_POINTS[0] * robot.SOLE_POINTS[1]
+    flat = scene.build_model(terrain="smooth-hard")
+    box = flat.geom("terrain_box0")
+    assert box.condim[0] == 6 and box.conaffinity[0] & robot.PAD_BIT
+    assert not box.conaffinity[0] & robot.POINT_BIT
