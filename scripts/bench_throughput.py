@@ -81,6 +81,10 @@ def one_thread(cfg, nstep: int, nticks: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def run(cfg, seeds, threads: int) -> None:
+    episode.run(cfg, seeds, nthread=threads)
+
+
 def timed(f, *args) -> float:
     t0 = time.perf_counter()
     f(*args)
@@ -113,7 +117,7 @@ def main() -> None:
         nticks = round(a.duration / cfg.adc.period)
         total = a.nsim * nticks * nstep
         rate = {
-            "closed": total / timed(lambda: episode.run(cfg, seeds, nthread=threads)),
+            "closed": total / timed(run, cfg, seeds, threads),
             "bare": total / timed(bare, cfg, seeds, threads, nstep, nticks),
             "loop": total / timed(python_loop, cfg, seeds, nstep, nticks),
             "one": one_thread(cfg, nstep, nticks),
