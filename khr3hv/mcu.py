@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from khr3hv.fields import check_numbers
+
 _BLOCK = 1024  # samples drawn per refill: keeps the per-sim loop off the hot path
 
 
@@ -32,12 +34,21 @@ class ADCConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.bits, int) and 1 <= self.bits <= 24):
             raise ValueError(f"bits = {self.bits!r}: must be an integer in [1, 24]")
-        if not (math.isfinite(self.full_scale) and self.full_scale > 0):
-            raise ValueError(f"full_scale = {self.full_scale!r}: must be > 0 V")
-        if not (math.isfinite(self.period) and self.period > 0):
-            raise ValueError(f"period = {self.period!r}: must be > 0 s")
-        if not (math.isfinite(self.noise) and self.noise >= 0):
-            raise ValueError(f"noise = {self.noise!r}: must be >= 0 V")
+        check_numbers(ADCConfig, vars(self))
+        if not (math.isfinite(self.full_scale) and 0 < self.full_scale <= 50):
+            raise ValueError(
+                f"full_scale = {self.full_scale!r} is out of range: "
+                "must be in (0, 50] V"
+            )
+        # a control period of at least one 1 ms physics step, at most 1 s
+        if not (math.isfinite(self.period) and 1e-3 <= self.period <= 1):
+            raise ValueError(
+                f"period = {self.period!r} is out of range: must be in [0.001, 1] s"
+            )
+        if not (math.isfinite(self.noise) and 0 <= self.noise <= 1):
+            raise ValueError(
+                f"noise = {self.noise!r} is out of range: must be in [0, 1] V"
+            )
 
     @property
     def levels(self) -> int:

@@ -205,6 +205,11 @@ def _terrain(spec: Any, base_dir: str, where: str):
         d = _table(spec, "terrain", where)
         if "preset" in d:
             name = d.pop("preset")
+            if not isinstance(name, str):
+                raise ScenarioError(
+                    f"{where}[terrain] preset = {name!r}: must be a preset name "
+                    f"or a .toml path, one of {terrains.names()}"
+                )
             base = _terrain(name, base_dir, where)[1]
             if "kind" in d and d.pop("kind") != base.kind:
                 raise ScenarioError(
@@ -223,8 +228,14 @@ def _terrain(spec: Any, base_dir: str, where: str):
 
 
 def _dataclass(cls, fields: dict, section: str, where: str):
+    from khr3hv.fields import check_numbers
+
     allowed = [f.name for f in dataclasses.fields(cls)]
     _unknown(fields, allowed, section, where)
+    try:
+        check_numbers(cls, fields, f"{where}[{section}] ")
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     try:
         return cls(**fields)
     except (ValueError, TypeError) as e:
@@ -256,7 +267,12 @@ def resolve(toml: dict | None = None, **options: Any) -> Scenario:
     _unknown(sd, ("preset", "pads"), "sensor", where)
     s_preset = opts.get("sensor", sd.get("preset", sensor.DEFAULT_PRESET))
     src = "--sensor" if "sensor" in opts else f"{where}[sensor] preset"
-    if str(s_preset).endswith(".toml"):
+    if not isinstance(s_preset, str):
+        raise ScenarioError(
+            f"{src} = {s_preset!r}: must be a preset name or a sensor .toml file, "
+            f"one of {sorted(sensor.PRESETS)}"
+        )
+    if s_preset.endswith(".toml"):
         # a fitted preset (khr3hv fit --out), relative to the scenario file
         from khr3hv.fit import load_sensor_toml
 

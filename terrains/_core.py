@@ -622,6 +622,9 @@ def from_dict(d: dict, *, where: str = "terrain", base_dir: str = "") -> Terrain
             f"{where}: unknown field(s) {unknown} for kind {kind!r}; "
             f"allowed: {sorted(names)}"
         )
+    from khr3hv.fields import check_numbers
+
+    check_numbers(cls, d, f"{where}: ")
     for k, v in d.items():
         if isinstance(v, list):
             d[k] = tuple(v)

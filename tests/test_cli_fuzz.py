@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from khr3hv.cli import main
@@ -127,21 +127,6 @@ def toml_value(v) -> str:
     return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
 
 
-def known_gap(section: str, key: str, v) -> bool:
-    """Inputs whose error does not name the field yet, or that crash, in code
-    this test does not own: test_known_gaps keeps each as a strict xfail, so
-    fixing one makes that test say so."""
-    number = isinstance(v, int | float) and not isinstance(v, bool)
-    if section in ("adc", "terrain") and key != "preset" and not number:
-        return True  # "[adc] must be real number, not str": which field?
-    if section in ("sensor", "terrain") and key == "preset":
-        return not isinstance(v, str)  # TypeError / "must be a table"
-    # OverflowError: round(inf) of period / timestep or duration / period
-    return (
-        section == "adc" and key == "period" and number and not 1e-200 < abs(v) < 1e200
-    )
-
-
 # short episodes only: a valid duration the fuzzer finds must not run long
 DURATIONS = st.one_of(
     st.sampled_from(["0.05", "0.1", "0.0495", "0", "-0.05", "nan", "inf", "1e-320"]),
@@ -170,7 +155,6 @@ def scenario(draw):
     v = draw(TOML_VALUES)
     if section == "run" and key == "duration":
         v = draw(st.sampled_from([0.05, 0.0495, 0, -1, math.nan, 3601, True, "x"]))
-    assume(not known_gap(section, key, v))
     head = f"[{section}]\n"
     if section == "terrain" and key != "preset":
         head += 'preset = "smooth-soft"\n'
@@ -330,10 +314,9 @@ def test_fit_csv(case, free):
             assert finite(s["values"]), s
 
 
-# -- gaps found by the cases above, in code this test does not own -----------
+# -- inputs the generated cases found, now named in their errors -------------
 
 
-@pytest.mark.xfail(strict=True, reason="error does not name the field / crashes")
 @pytest.mark.parametrize(
     "text,field",
     [
@@ -346,7 +329,7 @@ def test_fit_csv(case, free):
         ("[adc]\nperiod = 1e-320\n", "period"),  # OverflowError in round()
     ],
 )
-def test_known_gaps(text, field):
+def test_found_inputs_name_their_field(text, field):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "s.toml"
         path.write_text(text, encoding="utf-8")
