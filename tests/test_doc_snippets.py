@@ -4,6 +4,8 @@ line is `# not run: <reason>` is a deliberate fragment and is skipped."""
 
 import os
 import re
+import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -77,3 +79,281 @@ def test_doc_block_runs(name, line, code, tmp_path):
         timeout=TIMEOUT_S,
     )
     assert r.returncode == 0, f"{name} line {line}:\n{code}\n{r.stderr[-3000:]}"
+
+
+# --- shell snippets -------------------------------------------------------
+# Every shell block (``` without a language or sh/bash/console/shell, and
+# 4-space indented blocks) that runs `khr3hv`, `rerun` or `.venv/bin/python
+# scripts/...` runs as written: the blocks of one document in order, in one
+# temporary directory holding a copy of examples/, each command with a
+# timeout. A `$ ` transcript whose next line is `khr3hv CMD: error: ...`
+# expects that line on stderr and exit status 2 (docs/cli.md: every error
+# is one line and status 2). Script commands are checked with --help only.
+
+SHELL_LANGS = {"", "sh", "bash", "console", "shell"}
+COMMAND = re.compile(
+    r"(?:\$ )?(?:\w+=\S* )*(?:\.venv/bin/)?(khr3hv|rerun|python3? scripts/)"
+)
+ERROR_LINE = re.compile(r"khr3hv [\w-]+: error: ")
+# (pattern on the command line, reason): the first match skips the command.
+SKIPS = [
+    (r"(^|/)(python3? -m venv|pip install|pytest)\b", "install (test_package.py)"),
+    (r"^(\w+=\S* )*(rerun|Xvfb|sleep|import) |khr3hv view", "needs a display"),
+    (r"^khr3hv record\b", "needs a serial port"),
+    (r"--backend ray .*--address", "needs a Ray cluster"),
+    (r"(^| )(\[|[A-Z][A-Z_]+(\.\w+)?( |$))|\|", "synopsis with placeholders"),
+]
+# Commands of more than a few minutes (exact lines): none at present.
+LONG: set[str] = set()
+
+
+def shell_blocks(path: Path) -> list[tuple[int, list[str]]]:
+    """(line, lines) of each shell block that runs one of COMMAND."""
+    lines = path.read_text().splitlines()
+    out, fence, start, code = [], None, 0, []
+    for n, line in enumerate(lines, 1):
+        if fence is None:
+            m = re.fullmatch(r"```\s*(\w*)\s*", line)
+            if m:
+                fence, start, code = m.group(1), n, []
+            elif (
+                line.startswith("    ")
+                and line.strip()
+                and (n == 1 or not lines[n - 2].strip())
+            ):
+                block = [line[4:]]
+                for nxt in lines[n:]:
+                    if not nxt.startswith("    ") or not nxt.strip():
+                        break
+                    block.append(nxt[4:])
+                out.append((n, block))
+        elif line.strip() == "```":
+            if fence in SHELL_LANGS:
+                out.append((start, code))
+            fence = None
+        else:
+            code.append(line)
+    assert fence is None, f"{path.name}: unclosed block from line {start}"
+    return [
+        (n, b)
+        for n, b in out
+        if any(COMMAND.match(y.strip()) for x in b for y in x.split("&&"))
+    ]
+
+
+def shell_commands(lines: list[str]) -> list[tuple[str, str | None]]:
+    """(command, expected stderr line or None) in order: comments and blank
+    lines dropped, `\\` continuations joined, `a && b` split; in a `$ `
+    transcript only the `$ ` lines are commands."""
+    transcript = any(x.startswith("$ ") for x in lines)
+    out: list[tuple[str, str | None]] = []
+    joined: list[str] = []
+    for x in lines:
+        if joined and joined[-1].endswith("\\"):
+            joined[-1] = joined[-1][:-1].rstrip() + " " + x.strip()
+        else:
+            joined.append(x.rstrip())
+    for i, x in enumerate(joined):
+        if transcript:
+            if not x.startswith("$ "):
+                continue
+            x = x[2:]
+        x = x.strip()
+        if not x or x.startswith("#"):
+            continue
+        nxt = joined[i + 1] if transcript and i + 1 < len(joined) else ""
+        expect = nxt if ERROR_LINE.match(nxt) else None
+        for part in x.split(" && "):
+            out.append((part.strip(), expect))
+    return out
+
+
+def skip_reason(cmd: str) -> str | None:
+    if cmd in LONG:
+        return "long"
+    for pattern, reason in SKIPS:
+        if re.search(pattern, cmd):
+            return reason
+    return None
+
+
+SHELL = {
+    str(p.relative_to(ROOT)): [
+        (n, c, e) for n, b in shell_blocks(p) for c, e in shell_commands(b)
+    ]
+    for p in DOCS
+}
+SHELL = {name: cmds for name, cmds in SHELL.items() if cmds}
+
+
+def test_shell_blocks_extracts_fences_and_indented_blocks(tmp_path):
+    md = tmp_path / "x.md"
+    md.write_text(
+        "```sh\nkhr3hv run   # c\n# comment\nkhr3hv inspect x\n```\n"
+        "```toml\nkhr3hv = 1\n```\n```\nruns/x/\n```\ntext\n\n"
+        "    khr3hv sweep a \\\n        --out b\n\n"
+        "- item\n    khr3hv not-a-block\n"
+        "```\n$ khr3hv run --x\nkhr3hv run: error: bad\n```\n"
+    )
+    blocks = shell_blocks(md)
+    assert [n for n, _ in blocks] == [1, 14, 19]
+    assert [c for _, b in blocks for c in shell_commands(b)] == [
+        ("khr3hv run   # c", None),
+        ("khr3hv inspect x", None),
+        ("khr3hv sweep a --out b", None),
+        ("khr3hv run --x", "khr3hv run: error: bad"),
+    ]
+    assert shell_commands(["python3 -m venv v && v/bin/khr3hv run"]) == [
+        ("python3 -m venv v", None),
+        ("v/bin/khr3hv run", None),
+    ]
+
+
+def test_shell_commands_found_and_skips_few():
+    assert {"README.md", "docs/cli.md", "docs/sweep.md"} <= SHELL.keys()
+    cmds = [(name, c) for name, v in SHELL.items() for _, c, _ in v]
+    unknown = [
+        (name, c)
+        for name, c in cmds
+        if skip_reason(c) is None
+        and not re.match(r"(\S*/)?khr3hv |\.venv/bin/python scripts/", c)
+    ]
+    assert not unknown, f"commands the test does not know how to run: {unknown}"
+    skipped = [(name, c, skip_reason(c)) for name, c in cmds if skip_reason(c)]
+    ran = len(cmds) - len(skipped)
+    assert ran >= 10 and len(skipped) <= ran, skipped
+
+
+def _argv(cmd: str) -> list[str]:
+    argv = shlex.split(cmd, comments=True)
+    bindir = Path(sys.executable).parent
+    if argv[0] == ".venv/bin/python":
+        return [sys.executable, str(ROOT / argv[1]), "--help"]
+    if re.fullmatch(r"(\S*/)?khr3hv", argv[0]):
+        return [str(bindir / "khr3hv"), *argv[1:]]
+    raise AssertionError(f"not a command this test runs: {cmd}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(SHELL))
+def test_doc_shell_commands_run(name, tmp_path):
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    skipped, ran = [], 0
+    for line, cmd, expect in SHELL[name]:
+        reason = skip_reason(cmd)
+        if reason:
+            skipped.append(f"line {line}: {cmd} ({reason})")
+            continue
+        r = subprocess.run(
+            _argv(cmd),
+            cwd=tmp_path,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=TIMEOUT_S,
+        )
+        ran += 1
+        where = f"{name} block at line {line}: {cmd}\n{r.stderr[-3000:]}"
+        if expect is None:
+            assert r.returncode == 0, where
+        else:
+            assert r.returncode == 2, where
+            assert r.stderr.strip().splitlines()[-1] == expect, where
+    print("\n".join(["skipped:", *skipped]))
+    if not ran:
+        pytest.skip("; ".join(skipped))
+
+
+# Commands that are not run (inline in the text, or skipped above) still name
+# a real command or script and only options its --help lists.
+INLINE = re.compile(
+    r"(?:\.venv/bin/)?python3? scripts/\S+\.py\b|khr3hv [a-z][\w-]*(?= |$)"
+)
+OPTION = re.compile(r"(?<![\w-])--[a-z][\w-]*")
+
+
+def inline_commands(path: Path) -> list[tuple[int, str]]:
+    """(line, command) of each `khr3hv CMD ...` or `python scripts/X.py ...`
+    code span outside fenced blocks (a span may wrap onto the next line)."""
+    lines, fenced = [], False
+    for line in path.read_text().splitlines():
+        if line.startswith("```"):
+            fenced = not fenced
+            line = ""
+        lines.append("" if fenced else line)
+    text = "\n".join(lines)
+    out = []
+    for m in re.finditer(r"`([^`\n]+(?:\n[^`\n]+)?)`", text):
+        span = " ".join(m.group(1).split())
+        if INLINE.match(span):
+            out.append((text.count("\n", 0, m.start()) + 1, span))
+    return out
+
+
+def _help_key(cmd: str) -> tuple[str, ...]:
+    argv = cmd.split()
+    if argv[0].endswith("khr3hv"):
+        return ("khr3hv", argv[1])
+    return ("script", next(a for a in argv if a.startswith("scripts/")))
+
+
+NOT_RUN = sorted(
+    {
+        (name, line, cmd)
+        for p in DOCS
+        for name in [str(p.relative_to(ROOT))]
+        for line, cmd in inline_commands(p)
+    }
+    | {
+        (name, line, cmd)
+        for name, cmds in SHELL.items()
+        for line, cmd, _ in cmds
+        if skip_reason(cmd) and INLINE.match(cmd)
+    }
+)
+
+
+def test_inline_commands_found(tmp_path):
+    md = tmp_path / "x.md"
+    md.write_text(
+        "a `khr3hv run --seed 1` b `khr3hv.run()` `khr3hv run: error: x`\n"
+        "```\n`khr3hv sweep`\n```\nsee `.venv/bin/python scripts/a.py\n--n 2`\n"
+    )
+    assert inline_commands(md) == [
+        (1, "khr3hv run --seed 1"),
+        (5, ".venv/bin/python scripts/a.py --n 2"),
+    ]
+    keys = {_help_key(c) for _, _, c in NOT_RUN}
+    assert {("khr3hv", "analyze"), ("khr3hv", "fit"), ("khr3hv", "record")} <= keys
+    assert ("script", "scripts/gait_compare.py") in keys
+
+
+@pytest.mark.slow
+def test_commands_not_run_have_their_options():
+    """A script without argparse is not run (--help would run it) and must
+    be given no options."""
+    helps: dict[tuple[str, ...], str] = {}
+    bad = []
+    for name, line, cmd in NOT_RUN:
+        key = _help_key(cmd)
+        if key not in helps:
+            helps[key] = ""
+            if key[0] == "khr3hv":
+                argv = [str(Path(sys.executable).parent / "khr3hv"), key[1], "--help"]
+            else:
+                script = ROOT / key[1]
+                assert script.is_file(), f"{name}:{line}: no {key[1]}"
+                argv = [sys.executable, str(script), "--help"]
+                if "argparse" not in script.read_text():
+                    argv = []
+            if argv:
+                r = subprocess.run(
+                    argv, capture_output=True, text=True, timeout=TIMEOUT_S
+                )
+                assert r.returncode == 0, f"{name}:{line}: {cmd}\n{r.stderr[-2000:]}"
+                helps[key] = r.stdout
+        for opt in OPTION.findall(cmd):
+            if not re.search(re.escape(opt) + r"(?![\w-])", helps[key]):
+                bad.append(f"{name}:{line}: {opt} in `{cmd}`")
+    assert not bad, "\n".join(bad)
