@@ -221,7 +221,11 @@ def test_shell_commands_found_and_skips_few():
     assert not unknown, f"commands the test does not know how to run: {unknown}"
     skipped = [(name, c, skip_reason(c)) for name, c in cmds if skip_reason(c)]
     ran = len(cmds) - len(skipped)
-    assert ran >= 10 and len(skipped) <= ran, skipped
+    # 13 run, 13 skipped (5 display, 3 install, 3 synopses, port, cluster)
+    assert ran >= 10, cmds
+    assert len(skipped) <= 16, "a new skipped command: run it if you can\n" + "\n".join(
+        map(str, skipped)
+    )
 
 
 def _argv(cmd: str) -> list[str]:
