@@ -814,6 +814,15 @@ class Interrupts:
         if cls._current is not None:
             cls._current.shield()
 
+    @classmethod
+    def reinstall_current(cls) -> None:
+        """Take SIGINT and SIGTERM back from a library that set its own
+        (ray.init makes SIGTERM exit 15)."""
+        cur = cls._current
+        if cur is not None and threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(s, cur._handle)
+
     def __enter__(self) -> Interrupts:
         # handlers can be set in the main thread only (in-process callers)
         if threading.current_thread() is threading.main_thread():

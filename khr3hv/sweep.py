@@ -915,6 +915,9 @@ def _run_ray(p: Plan, todo: list[int], threads: int, address, save) -> None:
     if started:
         kw = {} if address else {"_node_ip_address": "127.0.0.1"}  # loopback only
         ray.init(address=address, include_dashboard=False, log_to_driver=False, **kw)
+        from khr3hv.scenario import Interrupts
+
+        Interrupts.reinstall_current()  # ray.init sets its own SIGTERM handler
     try:
         total = int(ray.cluster_resources().get("CPU", 1))
         per = max(1, min(threads, total))

@@ -737,3 +737,22 @@ def test_signal_a_library_wraps_or_swallows_still_stops(tmp_path, monkeypatch, h
     done = sorted(p.name for p in (out / "chunks").glob("chunk-*.parquet"))
     assert done == ([] if how == "wrapped" else ["chunk-000000.parquet"])
     assert signal.getsignal(signal.SIGTERM) == before  # handlers restored
+
+
+def test_ray_sigterm_handler_taken_back(monkeypatch):
+    """ray.init sets a SIGTERM handler that exits 15; the sweep takes the
+    signal back so SIGTERM still exits 143."""
+    from khr3hv.scenario import Interrupted, Interrupts
+
+    def ray_handler(signum, frame):
+        raise SystemExit(signum)
+
+    with Interrupts() as stop:
+        signal.signal(signal.SIGTERM, ray_handler)  # what ray.init does
+        Interrupts.reinstall_current()
+        with pytest.raises(Interrupted):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        stop.shield()
+    assert stop.code == 128 + signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is not ray_handler
