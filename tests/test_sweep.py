@@ -353,8 +353,10 @@ def test_resume_after_kill(finished, tmp_path, sig):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_exit_code_wherever_it_lands(finished, tmp_path, sig):
-    """Sent when chunk 0 appears (no hook): the sweep stops with 128 + sig,
-    or, on a machine so slow to deliver it that the sweep ended first, 0."""
+    """Sent when chunk 0 appears (no hook): the sweep stops with 128 + sig
+    and a message, unless the machine was so slow to deliver it that the
+    sweep had finished (then 0, or killed by it while the interpreter
+    exits, where the default handlers are back)."""
     spec, _, _ = finished
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "khr3hv.cli", *sweep_cmd(spec, out)]
@@ -367,8 +369,9 @@ def test_signal_exit_code_wherever_it_lands(finished, tmp_path, sig):
     proc.send_signal(sig)
     rc = proc.wait(timeout=120)
     err = proc.stderr.read().decode()
-    assert rc in (128 + sig, 0), err
-    assert "Traceback" not in err
+    if not ((out / sweep.EPISODES_FILE).exists() and rc in (0, -sig)):
+        assert rc == 128 + sig, err
+        assert "interrupted" in err and "Traceback" not in err, err
     assert not list((out / "chunks").glob(".*tmp"))
 
 
