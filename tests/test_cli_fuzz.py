@@ -9,6 +9,7 @@ import json
 import math
 import signal
 import tempfile
+import warnings
 from pathlib import Path
 
 import pytest
@@ -38,16 +39,24 @@ def _alarm(signum, frame):
 
 
 def call(argv: list[str]) -> tuple[int, str]:
-    """(exit code, stderr) of main(argv) in this process, within LIMIT_S."""
+    """(exit code, stderr) of main(argv) in this process, within LIMIT_S; no
+    RuntimeWarning (numpy's overflow or invalid value: a non-finite result)."""
     out, err = io.StringIO(), io.StringIO()
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.alarm(LIMIT_S)
     try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            warnings.catch_warnings(record=True) as caught,
+        ):
+            warnings.simplefilter("always", RuntimeWarning)
             try:
                 rc = main(argv)
             except SystemExit as e:  # argparse's errors
                 rc = e.code
+            numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
+            assert not numeric, (argv, [str(w.message) for w in numeric])
     except Hang:
         pytest.fail(f"{argv} ran past {LIMIT_S} s")
     finally:
@@ -335,3 +344,11 @@ def test_found_inputs_name_their_field(text, field):
         path.write_text(text, encoding="utf-8")
         argv = ["run", str(path), "--no-rerun", "--no-plots", "--quiet"]
         check([*argv, "--duration", "0.05", "--out", str(Path(d) / "run")], [field])
+
+
+@pytest.mark.xfail(strict=True, reason="analyze takes any finite --v-ref / --v-contact")
+def test_analyze_volts_beyond_the_adc_refused():
+    # 1e308 V: accepted, printed as inf with numpy's overflow warning
+    log = Path(__file__).parent / "fixtures" / "analyzer_stream.csv"
+    rc, err = call(["analyze", str(log), "--v-ref=1e308", "--v-contact=1e307"])
+    assert rc == 2 and "--v-ref" in err, err
