@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 import sys
 from pathlib import Path
@@ -260,6 +261,12 @@ def _record(args) -> int:
 def _analyze(args) -> int:
     from khr3hv import analyzer
 
+    for opt, v in (("--v-ref", args.v_ref), ("--v-contact", args.v_contact)):
+        # a voltage the ADC can read: its banner's reference is at most 50 V
+        if v is not None and not (math.isfinite(v) and 0 < v <= 50):
+            return _err(
+                f"{opt} = {v!r} is out of range: must be in (0, 50] V", "analyze"
+            )
     try:
         _new(args.plot, "plot file", image=True)
         _new(args.json, "summary file")
@@ -294,9 +301,19 @@ def _analyze(args) -> int:
                 f"{m.get('mean_transit_delay_s'):.4g})"
             )
 
+    def finite(v):
+        # JSON has no NaN: a metric with no value (no step, no delay) is null
+        if isinstance(v, dict):
+            return {k: finite(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [finite(x) for x in v]
+        if isinstance(v, numbers.Real) and not isinstance(v, numbers.Integral):
+            return float(v) if math.isfinite(v) else None
+        return v
+
     def write_json():
         with open(args.json, "x") as f:
-            json.dump(out, f, indent=1, default=float)
+            json.dump(finite(out), f, indent=1, default=float, allow_nan=False)
 
     writers = []
     if args.json:

@@ -580,3 +580,23 @@ def test_mistyped_values_suggest(tmp_path, capsys):
         assert cli.main(argv) == 2, argv
         _analyze_error(capsys, needle, cmd=cmd)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_analyze_json_has_no_nan(tmp_path):
+    """A metric with no value (a log with no steps) is null in the JSON
+    summary: NaN is not JSON."""
+    import json
+
+    from khr3hv.cli import main
+
+    log = tmp_path / "still.csv"
+    log.write_text(
+        "t_s,v_l,v_r\n" + "".join(f"{k * 0.01:.2f},0.6,0.6\n" for k in range(300))
+    )
+    out = tmp_path / "s.json"
+    assert main(["analyze", str(log), "--json", str(out)]) == 0
+    text = out.read_text()
+    assert "NaN" not in text
+    data = json.loads(text)
+    values = [v for s in data.values() for v in s.values()]
+    assert None in values  # the undefined metrics

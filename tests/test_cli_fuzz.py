@@ -346,9 +346,8 @@ def test_found_inputs_name_their_field(text, field):
         check([*argv, "--duration", "0.05", "--out", str(Path(d) / "run")], [field])
 
 
-@pytest.mark.xfail(strict=True, reason="analyze takes any finite --v-ref / --v-contact")
 def test_analyze_volts_beyond_the_adc_refused():
-    # 1e308 V: accepted, printed as inf with numpy's overflow warning
+    # 1e308 V: was accepted and printed as inf with an overflow warning
     log = Path(__file__).parent / "fixtures" / "analyzer_stream.csv"
     rc, err = call(["analyze", str(log), "--v-ref=1e308", "--v-contact=1e307"])
     assert rc == 2 and "--v-ref" in err, err
