@@ -14,10 +14,10 @@ the episode seeds 0..nsim-1 (on rough ground each its own height field):
   the per-thread efficiency = closed-loop steps/s per thread / that rate.
 
 Throughput is simulated physics steps per second over all simulations.
-Targets: rough closed loop >= 0.5 x smooth closed loop; on rough ground the
-batch at least as fast as the Python loop.
+Targets: closed / bare >= 0.8; rough closed loop >= 0.5 x smooth closed
+loop; on rough ground the batch at least as fast as the Python loop.
 
-    python scripts/bench_throughput.py [--nsim 16] [--duration 2] [--threads 0]
+    python scripts/bench_throughput.py [--nsim 16] [--duration 10] [--threads 0]
         [--terrains smooth-hard non-smooth-hard]
 """
 
@@ -94,7 +94,7 @@ def timed(f, *args) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--nsim", type=int, default=16)
-    ap.add_argument("--duration", type=float, default=2.0, help="simulated s")
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated s")
     ap.add_argument("--threads", type=int, default=0, help="0: all cores")
     ap.add_argument("--terrains", nargs=2, default=["smooth-hard", "non-smooth-hard"])
     a = ap.parse_args()
@@ -104,10 +104,10 @@ def main() -> None:
         f"{a.nsim} sims x {a.duration:g} s, {threads} thread(s), {os.cpu_count()} cores"
     )
     print(
-        "| ground | closed loop steps/s | bare batch | Python loop "
-        "| batch / loop | 1-thread mj_step | per-thread efficiency |"
+        "| ground | closed loop steps/s | bare batch | closed / bare | Python loop "
+        "| closed / loop | 1-thread mj_step | per-thread efficiency |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     closed = {}
     for name in a.terrains:
         cfg = episode.EpisodeConfig(
@@ -125,6 +125,7 @@ def main() -> None:
         closed[name] = rate["closed"]
         print(
             f"| {name} | {rate['closed']:.0f} | {rate['bare']:.0f} "
+            f"| {rate['closed'] / rate['bare']:.2f} "
             f"| {rate['loop']:.0f} | {rate['closed'] / rate['loop']:.2f} "
             f"| {rate['one']:.0f} | {rate['closed'] / threads / rate['one']:.2f} |",
             flush=True,

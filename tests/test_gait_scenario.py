@@ -12,8 +12,8 @@ from khr3hv import episode
 from khr3hv.mcu import ADCConfig
 
 # The rough presets are not met (docs/gait.md, known limits): with the
-# defaults non-smooth-soft seed 3 ends at 0.09999 m and seeds 5..9 stall at
-# 4 steps; non-smooth-hard passes seeds 0..4 but stalls or falls in others.
+# defaults an episode on each rough preset stalls at 4 steps in seeds 0..4
+# (a foot on a bump keeps part of the weight; Table II holds the stance).
 # Non-strict xfail so a fix shows up as XPASS; the smooth presets are real
 # checks.
 _ROUGH = pytest.mark.xfail(
