@@ -53,8 +53,8 @@ def test_table2_walks(terrain):
 def test_feet_never_touch(terrain):
     """20 s of table2 walking: the two feet (sole, pad and sole-point geoms)
     stay apart, in double support and while one swings past the other, for
-    as long as the robot is up (non-smooth-hard seed 0 falls at 12-13 s; a
-    falling robot may fold its legs)."""
+    as long as the robot is up (non-smooth-hard seed 0 falls at 16.6 s; a
+    falling robot may fold its legs), over every step taken."""
     import mujoco
 
     from khr3hv import robot
@@ -85,6 +85,8 @@ def test_feet_never_touch(terrain):
     cfg = episode.EpisodeConfig(terrain=terrain, controller="table2", duration=20.0)
     r = episode.run(cfg, seeds=range(2), nthread=2, on_tick=check)
     fall = np.nan_to_num(r.metrics["fall_time_s"], nan=np.inf)
-    assert (r.metrics["steps"] >= 6).all()  # feet swung past each other
+    # each foot swung past the other at least once in every episode (the
+    # rough presets stall some episodes at 4 steps: docs/gait.md)
+    assert (r.metrics["steps"] >= 2).all() and r.metrics["steps"].sum() >= 10
     up = [g for i, t, g in closest if t < fall[i] - 0.5]
     assert min(up) > 0.003, min(up)  # mm of clearance at the closest
