@@ -137,7 +137,9 @@ class Sequencer(abc.ABC):
     against its unloaded level (the mean over SWING); after DOWN it keeps
     lowering the foot (PROBE, `probe_speed` down to `probe_depth` below the
     stance foot) until touched, and each landed leg keeps its length (both
-    legs re-centred) instead of being stretched back to the nominal height.
+    legs re-centred) instead of being stretched back to the nominal height;
+    a foot that reaches the probe's depth untouched is never loaded: the
+    robot holds that stance (DONE).
     """
 
     guided = False
@@ -266,14 +268,19 @@ class Sequencer(abc.ABC):
         sw_h = sw_x + 2
         st_h = st_x + 2
 
-        # DOWN (guided: touched in DOWN or PROBE, or PROBE timed out) -> next
-        # step, closing step or centre
+        # DOWN (guided: touched in DOWN or PROBE) -> next step, closing step
+        # or centre. A probe that reaches its depth untouched never shifts the
+        # weight onto that foot: the robot holds its stance (DONE, posture
+        # kept) rather than step blind.
         if self.guided:
-            m = touch | (done & (old == PROBE))
+            m = touch
             probe = done & (old == DOWN) & ~m
             new[probe] = PROBE
             r = rows[probe]
             p1[r, sw_h[r]] = self.params[r, st_h[r]] - c.probe_depth
+            lost = done & (old == PROBE) & ~touch
+            new[lost] = DONE
+            p1[lost] = self.params[lost]
         else:
             m = done & (old == DOWN)
         # a touched foot is pressed `press` further by the next shift: it

@@ -296,26 +296,32 @@ def test_land_height_and_crouch():
 def test_guided_touchdown_stops_at_contact_and_probes_without():
     """touch_margin > 0: a swing foot whose sample rises above its SWING mean
     stops lowering and keeps that leg length; one that never does is lowered
-    (PROBE) to probe_depth below the stance foot, then the next step starts."""
+    (PROBE) to probe_depth below the stance foot and then held there: the
+    weight never shifts onto it (no blind step), the robot keeps its stance."""
     c = controllers.make("table2", 2, touch_margin=0.03, wait_unload=0.0)
-    t, touch_h, probed = 0.0, None, False
-    while (c.steps < 1).any() and t < 10:
+    t, touch_h, probed, shifted_blind = 0.0, None, False, False
+    while t < 10:
         v = loaded_stance(t, c)
         down = (c.phase == g.DOWN) & (c.params[:, g.HR] < 0.01)
         v[0, 1] = np.where(down[0], LOW + 0.05, v[0, 1])  # sim 0 touches
+        v[1, 1] = LOW if c.phase[1] in (g.DOWN, g.PROBE) else v[1, 1]  # never
         c.step(v, t)
         if c.steps[0] == 1 and touch_h is None:
-            touch_h = c.p0[0, g.HR]
+            touch_h, c1 = c.p0[0, g.HR], c.p1[0].copy()
         probed |= c.phase[1] == g.PROBE
+        shifted_blind |= probed and c.phase[1] == g.SHIFT
         t += DT
-    assert (c.steps == 1).all() and probed
+    assert c.steps[0] >= 1 and probed
+    assert c.steps[1] == 0 and not shifted_blind and c.phase[1] == g.DONE
+    held = c.ctrl[1].copy()
+    c.step(np.array([[LOW, LOW], [0.9, LOW]]), t)
+    np.testing.assert_allclose(c.ctrl[1], held)  # the stance is held
     # sim 0: touched on the way down, 0 < h < 10 mm above the stance foot
     assert 0.0 < touch_h < 0.01
     # the shift keeps the landed leg's length relative to the other (centred)
-    c1 = c.p1[0]
     assert c1[g.HR] - (c1[g.HL] - c.config.unload) == pytest.approx(touch_h)
-    # sim 1 reached the probe's bottom: probe_depth below the stance foot
-    assert c.p0[1, g.HR] == pytest.approx(-c.config.probe_depth, abs=1e-3)
+    # sim 1 is held at the probe's bottom: probe_depth below the stance foot
+    assert c.params[1, g.HR] == pytest.approx(-c.config.probe_depth, abs=1e-3)
 
 
 def test_guided_touchdown_off_by_default():
