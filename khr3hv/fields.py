@@ -1,10 +1,13 @@
-"""Type checks shared by the config loaders: a field whose default is a
-number (or a tuple of numbers) must be given one, and the error names it."""
+"""Shared by the config loaders: reading a TOML file with one set of clear
+errors, and type checks (a field whose default is a number, or a tuple of
+numbers, must be given one, and the error names it)."""
 
 from __future__ import annotations
 
 import dataclasses
 import numbers
+import tomllib
+from pathlib import Path
 from typing import Any
 
 
@@ -33,3 +36,32 @@ def check_numbers(cls: type, values: dict, where: str = "") -> None:
                     f"{where}{f.name} = {v!r} is out of range: must be a list of "
                     f"{len(d)} numbers"
                 )
+
+
+def read_toml(path: str | Path, label: str, kind: str, error: type) -> dict:
+    """The tables of a TOML file; `error` (an exception class) with a one-line
+    message for a directory, a missing or unreadable file, a Rerun recording,
+    malformed TOML or non-UTF-8 text. `label` names the file in messages
+    ("scenario file"), `kind` says what it should be ("a scenario file")."""
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{label} {str(path)!r} is a directory: pass {kind} (.toml)")
+    if not path.is_file():
+        raise error(f"{label} {str(path)!r} does not exist")
+    try:
+        with open(path, "rb") as f:
+            if f.read(3) == b"RRF":
+                raise error(
+                    f"{str(path)!r} is a Rerun recording, not {kind}: "
+                    "read it with `khr3hv inspect FILE`"
+                )
+            f.seek(0)
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{path.name}: malformed TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise error(
+            f"{path.name}: not UTF-8 text (byte {e.start}); a TOML file must be UTF-8"
+        ) from None
+    except OSError as e:
+        raise error(f"{label} {str(path)!r}: {e.strerror}") from None

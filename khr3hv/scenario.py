@@ -30,7 +30,6 @@ import sys
 import tempfile
 import threading
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -141,30 +140,10 @@ _SWEEP_KEYS = ("grid", "random", "base", "episodes_per_point", "chunk_size")
 
 def load_toml(path: str | Path) -> dict:
     """The raw tables of a scenario TOML file (checked for unknown sections)."""
+    from khr3hv.fields import read_toml
+
     path = Path(path)
-    if path.is_dir():
-        raise ScenarioError(
-            f"scenario file {str(path)!r} is a directory: pass a scenario .toml file"
-        )
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        with open(path, "rb") as f:
-            if f.read(3) == b"RRF":
-                raise ScenarioError(
-                    f"{str(path)!r} is a Rerun recording, not a scenario file: "
-                    "read it with `khr3hv inspect FILE`"
-                )
-            f.seek(0)
-            d = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{path.name}: malformed TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise ScenarioError(
-            f"{path.name}: not UTF-8 text (byte {e.start}); a TOML file must be UTF-8"
-        ) from None
-    except OSError as e:
-        raise ScenarioError(f"scenario file {str(path)!r}: {e.strerror}") from None
+    d = read_toml(path, "scenario file", "a scenario file", ScenarioError)
     extra = sorted(set(d) - set(SECTIONS))
     if extra:
         if set(d) & set(_SWEEP_KEYS):

@@ -21,7 +21,6 @@ import signal
 import socket
 import sys
 import time
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -110,28 +109,10 @@ class Plan:
 
 def load_spec(path: str | Path) -> Plan:
     """Parse, validate and expand a spec file."""
+    from khr3hv.fields import read_toml
+
     path = Path(path)
-    if path.is_dir():
-        raise SpecError(f"spec file {str(path)!r} is a directory: pass a sweep .toml")
-    try:
-        with open(path, "rb") as f:
-            if f.read(3) == b"RRF":
-                raise SpecError(
-                    f"{str(path)!r} is a Rerun recording, not a sweep spec: read "
-                    "it with `khr3hv inspect FILE`"
-                )
-            f.seek(0)
-            raw = tomllib.load(f)
-    except FileNotFoundError:
-        raise SpecError(f"spec file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as e:
-        raise SpecError(f"{path.name}: malformed TOML: {e}") from None
-    except UnicodeDecodeError as e:
-        raise SpecError(
-            f"{path.name}: not UTF-8 text (byte {e.start}); a TOML file must be UTF-8"
-        ) from None
-    except OSError as e:
-        raise SpecError(f"spec file {str(path)!r}: {e.strerror}") from None
+    raw = read_toml(path, "spec file", "a sweep spec", SpecError)
     return plan(raw, base_dir=path.parent)
 
 

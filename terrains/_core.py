@@ -552,8 +552,7 @@ class _Builder:
         )
         g.solref = list(HFIELD_SOLREF)
         g.conaffinity = HFIELD_AFFINITY
-        if HFIELD_CONDIM is not None:
-            g.condim = min(HFIELD_CONDIM, self.condim)
+        g.condim = min(HFIELD_CONDIM, self.condim)
 
     def _geom(self, body, name, gtype, **kw):
         g = body.add_geom(name=name, type=gtype, **kw)
