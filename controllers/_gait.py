@@ -1,26 +1,30 @@
-"""The leg-motion primitive and the step sequencer shared by `table2` and
-`open-loop`.
+"""The leg-motion primitive and the step sequencer shared by the gait
+controllers.
 
-The posture is five numbers per simulation: the lateral weight-shift angle
+The posture is seven numbers per simulation: the lateral weight-shift angle
 (hip roll -r, ankle roll +r on both legs, as the lean_* keyframes; r > 0
-moves the body over the left foot), each foot's x relative to its hip [m]
-and each foot's lift [m]. Every phase blends them from their start to their
-end values with a cosine profile; sagittal leg IK turns them into targets.
+moves the body over the left foot), the upper body's lean over the stance
+hip (both hip rolls +l; the swing leg is lengthened by what the lean raises
+its hip), each foot's x relative to its hip [m], each foot's lift [m] and
+the crouch fraction. Every phase blends them from their start to their end
+values with a cosine profile; sagittal leg IK turns them into targets.
 """
 
 from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from khr3hv import robot
 
 # Phase codes (also logged as the controller's state).
-SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE = range(9)
+SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE, HOLD = range(10)
 PHASES = (
     "settle",
     "shift",
@@ -31,75 +35,105 @@ PHASES = (
     "center",
     "done",
     "probe",
+    "hold",
 )
-ROLL, XL, XR, HL, HR, CROUCH = range(6)
-NPARAM = 6
+ROLL, LEAN, XL, XR, HL, HR, CROUCH = range(7)
+NPARAM = 7
 LEFT, RIGHT = 0, 1
 
 THIGH = 0.065  # [m] hip pitch to knee (model README)
 SHANK = 0.065  # [m] knee to ankle pitch
+HIP_ROLL_Y = 0.017  # [m] hip roll axis from the mid-plane (model)
+ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
+LEAN_MAX = 0.24  # [rad] the left hip roll's lower limit is -0.2409
 _JOINT = {n: i for i, n in enumerate(robot.ACTUATOR_NAMES)}
-_ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
 
 
 @dataclass(kw_only=True, frozen=True)
 class GaitConfig:
     """Parameters of the leg-motion primitive and the step sequence (SI).
 
-    Defaults are quasi-static (docs/references.md, gait references: shift
-    the centre of mass, lift, swing, put down); reasons in docs/gait.md.
-    None depends on the ground.
+    A quasi-static walk (docs/gait.md): shift the centre of mass over the
+    stance foot, lift, swing, put down. None depends on the ground.
+    com_target sets the upper body's lean: the least lean that puts the
+    centre of mass (computed from the robot's model and the commanded joint
+    angles) at least this far outboard of the stance foot's ankle roll axis
+    while the other foot is up (the sole reaches 10 mm inboard and 62 mm
+    outboard of it); none where the weight shift alone puts it there.
     """
 
-    n_steps: int = 8  # N foot-steps before the closing step
-    step_length: float = 0.021  # [m] swing foot lands this far ahead of the stance foot
+    n_steps: int = 40  # N foot-steps before the closing step
+    step_length: float = 0.04  # [m] swing foot lands this far ahead of the stance foot
     lift_height: float = 0.02  # [m] foot lift above the unloaded height
-    shift_roll: float = (
-        0.14  # [rad] weight-shift angle: CoM 4 mm inside the sole centre
-    )
+    shift_roll: float = ANKLE_ROLL_MAX  # [rad] weight-shift angle, double support
+    com_target: float = 0.012  # [m] CoM outboard of the stance ankle roll axis
     unload: float = 0.004  # [m] swing leg shortening during the shift
-    settle_time: float = 0.2  # [s] stable stance before the first step
-    shift_time: float = 1.0  # [s] weight shift (and body forward) in double support
+    # while the gate is shut the swing leg shortens on, at most this much
+    # more over wait_unload_time, and then holds: the weight moves on until
+    # the stance foot reads V_REF even where the ground holds the other foot up
+    wait_unload: float = 0.01  # [m]
+    wait_unload_time: float = 0.5  # [s]
+    settle_time: float = 0.3  # [s] from the stable pose to the walking bend
+    shift_time: float = 0.6  # [s] weight shift (and body forward) in double support
     lift_time: float = 0.12  # [s]
     swing_time: float = 0.2  # [s]
-    down_time: float = 0.2  # [s]
+    down_time: float = 0.15  # [s]
     center_time: float = 0.6  # [s] back to the stable position at the end
-    bend: float = robot.STABLE_BEND  # [rad] knee half-bend of the stable pose
+    bend: float = 0.4  # [rad] knee half-bend while walking
     crouch: float = 0.0  # [m] hip lowered during settle, kept while walking
-    land_height: float = 0.003  # [m] down target; the next shift loads the foot
+    land_height: float = 0.003  # [m] down target above the stance foot's level
 
     def __post_init__(self) -> None:
         if not (isinstance(self.n_steps, int) and self.n_steps >= 0):
             raise ValueError(f"n_steps = {self.n_steps!r}: must be an integer >= 0")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "n_steps":
+            if f.name in ("n_steps", "com_target"):
                 continue
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{f.name} = {v!r}: must be a finite number >= 0")
-        for f in ("lift_time", "swing_time", "down_time", "shift_time"):
+        timed = ("lift_time", "swing_time", "down_time", "shift_time")
+        for f in (*timed, "wait_unload_time"):
             if getattr(self, f) <= 0:
                 raise ValueError(f"{f} = {getattr(self, f)!r}: must be > 0")
-        if not 0 < self.shift_roll <= _ANKLE_ROLL_MAX:
+        if not 0 < self.shift_roll <= ANKLE_ROLL_MAX:
             raise ValueError(
-                f"shift_roll = {self.shift_roll!r}: must be in (0, {_ANKLE_ROLL_MAX}]"
+                f"shift_roll = {self.shift_roll!r}: must be in (0, {ANKLE_ROLL_MAX}]"
                 " rad (ankle roll range)"
+            )
+        if not 0.1 <= self.bend <= 0.8:
+            raise ValueError(f"bend = {self.bend!r}: must be in [0.1, 0.8] rad")
+        if self.step_length > 0.06:
+            raise ValueError(
+                f"step_length = {self.step_length!r}: must be in [0, 0.06] m"
             )
         if self.crouch > 0.03:
             raise ValueError(f"crouch = {self.crouch!r}: must be in [0, 0.03] m")
         if self.land_height > self.unload + self.lift_height:
             raise ValueError("land_height must be <= unload + lift_height")
-        if self.lift_height + self.unload > 0.06:
-            raise ValueError("lift_height + unload must be <= 0.06 m")
+        if self.lift_height + self.unload + self.wait_unload > 0.06:
+            raise ValueError("lift_height + unload + wait_unload must be <= 0.06 m")
+        hi = com_range(self.shift_roll, self.bend, self.lift_height)[1]
+        if not (isinstance(self.com_target, int | float) and self.com_target <= hi):
+            raise ValueError(
+                f"com_target = {self.com_target!r}: must be <= {hi:.4f} m (the most"
+                f" a lean of {LEAN_MAX} rad gives at this shift_roll, bend and"
+                " lift_height)"
+            )
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
+
+    @property
+    def lean(self) -> float:
+        """[rad] the upper-body lean that meets com_target (from the model)."""
+        return lean_for(self.com_target, self.shift_roll, self.bend, self.lift_height)
 
 
 def leg_ik(x: np.ndarray, h: np.ndarray, bend: float):
     """Hip pitch, knee, ankle pitch [rad] that put a flat foot x [m] ahead of
     and h [m] above its stable-pose position relative to the hip."""
-    z0 = (THIGH + SHANK) * math.cos(bend)
+    z0 = (THIGH + SHANK) * np.cos(bend)
     z = z0 - h  # hip-to-ankle drop, > 0
     d = np.minimum(np.hypot(x, z), 0.995 * (THIGH + SHANK))
     knee = 2 * np.arccos(d / (THIGH + SHANK))  # equal thigh and shank
@@ -109,18 +143,85 @@ def leg_ik(x: np.ndarray, h: np.ndarray, bend: float):
 
 def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
     """Servo targets (nsim, nu) in actuator order from posture params; the
-    CROUCH column (0..1) lowers the hip by that fraction of `crouch` [m]."""
+    CROUCH column (0..1) blends the knee half-bend from the stable pose's to
+    `bend` [rad] and lowers the hip by that fraction of `crouch` [m]."""
     out = np.zeros((params.shape[0], len(robot.ACTUATOR_NAMES)))
-    roll = params[:, ROLL]
+    bend = robot.STABLE_BEND + (bend - robot.STABLE_BEND) * params[:, CROUCH]
+    roll, lean = params[:, ROLL], params[:, LEAN]
     for side, xi, hi in (("left", XL, HL), ("right", XR, HR)):
-        h = params[:, hi] + crouch * params[:, CROUCH]  # feet up = hip down
+        h = foot_height(params, hi) + crouch * params[:, CROUCH]
         hip, knee, ankle = leg_ik(params[:, xi], h, bend)
         out[:, _JOINT[f"{side}_hip_pitch"]] = hip
         out[:, _JOINT[f"{side}_knee"]] = knee
         out[:, _JOINT[f"{side}_ankle_pitch"]] = ankle
-        out[:, _JOINT[f"{side}_hip_roll"]] = -roll
+        out[:, _JOINT[f"{side}_hip_roll"]] = lean - roll
         out[:, _JOINT[f"{side}_ankle_roll"]] = roll
     return out
+
+
+def foot_height(params: np.ndarray, col: int) -> np.ndarray:
+    """A foot's lift [m] below its own hip: column `col` (HL or HR) less what
+    the lean raises that hip (the lean turns the pelvis about the stance
+    hip; lean > 0 is over the left foot and raises the right hip)."""
+    raised = np.sign(params[:, LEAN]) == (1.0 if col == HR else -1.0)
+    up = 2 * HIP_ROLL_Y * np.sin(np.abs(params[:, LEAN]))
+    return params[:, col] - np.where(raised, up, 0.0)
+
+
+@functools.cache
+def _com_model():
+    from khr3hv import scene  # the scene builder imports no controller
+
+    m = scene.build_model()
+    return m, mujoco.MjData(m)
+
+
+def com_in_sole(params: np.ndarray, bend: float, side: str = "left") -> np.ndarray:
+    """The robot's centre of mass [m] in `side`'s sole frame (origin on the
+    ankle roll axis, x forward, y to the left) for one posture (NPARAM,),
+    from the model's kinematics: where the weight is if that sole is flat."""
+    m, d = _com_model()
+    d.qpos[:] = m.key("stable").qpos
+    q = targets(np.asarray(params, float)[None], bend)[0]
+    for i, n in enumerate(robot.ACTUATOR_NAMES):
+        d.qpos[m.joint(n).qposadr[0]] = q[i]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    sole = m.body(robot.SOLE_BODIES[side]).id
+    rot = d.xmat[sole].reshape(3, 3)
+    return rot.T @ (d.subtree_com[m.body(robot.TORSO_BODY).id] - d.xpos[sole])
+
+
+def _single_support(lean: float, shift_roll: float, bend: float, lift: float):
+    p = np.zeros(NPARAM)
+    p[ROLL], p[LEAN], p[HR], p[CROUCH] = shift_roll, lean, lift, 1.0
+    return com_in_sole(p, bend, "left")[1]
+
+
+@functools.cache
+def com_range(shift_roll: float, bend: float, lift: float) -> tuple[float, float]:
+    """Lateral CoM [m] from the stance ankle roll axis over lean 0..LEAN_MAX
+    with the other foot `lift` up."""
+    return (
+        _single_support(0.0, shift_roll, bend, lift),
+        _single_support(LEAN_MAX, shift_roll, bend, lift),
+    )
+
+
+@functools.cache
+def lean_for(com: float, shift_roll: float, bend: float, lift: float) -> float:
+    """The least lean [rad] in [0, LEAN_MAX] that puts the CoM `com` [m]
+    outboard of the stance ankle roll axis (bisection on the model's CoM)."""
+    if _single_support(0.0, shift_roll, bend, lift) >= com:
+        return 0.0
+    lo, hi = 0.0, LEAN_MAX
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if _single_support(mid, shift_roll, bend, lift) < com:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 class Sequencer(abc.ABC):
@@ -129,26 +230,30 @@ class Sequencer(abc.ABC):
     legs, the right leg first; a closing step that brings the rear foot beside
     the front one; back to the stable position.
 
-    Subclasses define gate(v_adc, t) -> (nsim,) bool: may the swing leg lift
-    now. It is called every tick; its value is read for the sims in WAIT
-    and, from `gate_from` (a config field, default 1) of the shift on, in
-    SHIFT. A subclass that sets `guided`
-    defines touched(v_swing, base) -> (nsim,) bool: the swing foot's sample
-    against its unloaded level (the mean over SWING); after DOWN it keeps
-    lowering the foot (PROBE, `probe_speed` down to `probe_depth` below the
-    stance foot) until touched, and each landed leg keeps its length (both
-    legs re-centred) instead of being stretched back to the nominal height;
-    a foot that reaches the probe's depth untouched is never loaded: the
-    robot holds that stance (DONE).
+    Subclasses define gate(v, t) -> (nsim,) bool: may the swing leg lift now.
+    It is called every tick; its value is read for the sims in WAIT and, from
+    `gate_from` (a config field, default 1) of the shift on, in SHIFT.
+
+    A subclass whose `sensed` is true also defines touched(v_swing, base) ->
+    (nsim,) bool: has the swing foot landed, from its sample against its
+    unloaded level (the mean over SWING). Its foot goes down until touched:
+    an early touch ends DOWN, an untouched foot keeps lowering after DOWN
+    (PROBE, `probe_speed` down to `probe_depth` below the stance foot), and
+    each landed leg keeps its length (both legs re-centred) instead of being
+    stretched back to the nominal height. A foot that reaches the probe's
+    depth untouched is never loaded: the robot holds its stance (HOLD).
+    Otherwise DOWN ends on its clock at land_height.
     """
 
-    guided = False
+    sensed = False
+    gate_from = 1.0  # fraction of the shift from which the gate is read
 
     def __init__(self, *, nsim: int, config: GaitConfig):
         if nsim < 1:
             raise ValueError(f"nsim = {nsim!r}: must be >= 1")
         self.nsim = nsim
         self.config = config
+        self.lean = config.lean
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -173,8 +278,11 @@ class Sequencer(abc.ABC):
         if self.config.n_steps > 0:
             self.p1[:, CROUCH] = 1.0  # settle lowers the hip
         self.params = np.zeros((n, NPARAM))
-        self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
+        self.ctrl = self._targets(self.params)
         return self.ctrl.copy()
+
+    def _targets(self, params: np.ndarray) -> np.ndarray:
+        return targets(params, self.config.bend, self.config.crouch)
 
     def state(self) -> dict[str, np.ndarray]:
         return {
@@ -189,10 +297,14 @@ class Sequencer(abc.ABC):
         """(nsim,) bool: may the swing leg lift now."""
 
     def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """(nsim,) bool: has the swing foot landed (read when `guided`)."""
-        return np.zeros(len(v_swing), dtype=bool)
+        """(nsim,) bool: has the swing foot landed (read when `sensed`)."""
+        raise NotImplementedError
 
     # -- stepping ------------------------------------------------------------
+
+    def _probe_time(self) -> float:
+        c = self.config
+        return (c.land_height + c.probe_depth) / c.probe_speed
 
     def _duration(self) -> np.ndarray:
         c = self.config
@@ -200,25 +312,24 @@ class Sequencer(abc.ABC):
             [
                 c.settle_time,
                 c.shift_time,
-                getattr(c, "wait_unload_time", 0.0) if self.guided else 0.0,
+                c.wait_unload_time,
                 c.lift_time,
                 c.swing_time,
                 c.down_time,
                 c.center_time,
                 np.inf,
-                (c.land_height + getattr(c, "probe_depth", 0.0))
-                / getattr(c, "probe_speed", 1.0),
+                self._probe_time() if self.sensed else np.inf,
+                np.inf,
             ]
         )
         return table[self.phase]
 
     def step(self, v_adc: np.ndarray, t: float) -> np.ndarray:
-        """Targets (nsim, nu) from the ADC samples (nsim, 2) [V] at time t."""
-        v_adc = np.asarray(v_adc, dtype=float)
-        if v_adc.shape != (self.nsim, 2):
-            raise ValueError(
-                f"v_adc has shape {v_adc.shape}; expected ({self.nsim}, 2)"
-            )
+        """Targets (nsim, nu) from the ADC samples (nsim, 2) [V] (left,
+        right) at time t [s]."""
+        v = np.asarray(v_adc, dtype=float)
+        if v.shape != (self.nsim, 2):
+            raise ValueError(f"v_adc has shape {v.shape}; expected ({self.nsim}, 2)")
         if not self._started:
             self.t0[:] = t
             self.c0[:] = t
@@ -231,15 +342,13 @@ class Sequencer(abc.ABC):
         # the gate is read in WAIT and, from `gate_from` of the shift on,
         # already in SHIFT: an open gate ends the shift's phase early and its
         # blend finishes during the lift
-        early = (self.phase == SHIFT) & (
-            elapsed >= getattr(self.config, "gate_from", 1.0) * dur - 1e-9
-        )
-        gate = self.gate(v_adc, t)  # every tick: a gate may count samples
+        early = (self.phase == SHIFT) & (elapsed >= self.gate_from * dur - 1e-9)
+        gate = self.gate(v, t)  # every tick: a gate may count samples
         done[wait] = gate[wait]
         done[early] |= gate[early]
         touch = np.zeros(self.nsim, dtype=bool)
-        if self.guided:
-            v_sw = np.where(self.stance == LEFT, v_adc[:, 1], v_adc[:, 0])
+        if self.sensed:
+            v_sw = np.where(self.stance == LEFT, v[:, 1], v[:, 0])
             sw = self.phase == SWING
             self.base_sum[sw] += v_sw[sw]
             self.base_n[sw] += 1
@@ -254,7 +363,7 @@ class Sequencer(abc.ABC):
         # cosine blends; the probe lowers at constant speed
         s = np.where(self.clin, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
         self.params = self.p0 + (self.p1 - self.p0) * s
-        self.ctrl = targets(self.params, self.config.bend, self.config.crouch)
+        self.ctrl = self._targets(self.params)
         return self.ctrl.copy()
 
     def _advance(self, done: np.ndarray, t: float, touch: np.ndarray) -> None:
@@ -268,27 +377,22 @@ class Sequencer(abc.ABC):
         sw_h = sw_x + 2
         st_h = st_x + 2
 
-        # DOWN (guided: touched in DOWN or PROBE) -> next step, closing step
-        # or centre. A probe that reaches its depth untouched never shifts the
-        # weight onto that foot: the robot holds its stance (DONE, posture
-        # kept) rather than step blind.
-        if self.guided:
+        # DOWN -> next step, closing step or centre: sensed, when the foot
+        # reports contact in DOWN or PROBE; else on DOWN's clock. A probe
+        # that reaches its depth untouched never shifts the weight onto that
+        # foot: the robot holds its stance (HOLD, posture kept) rather than
+        # step blind.
+        if self.sensed:
             m = touch
             probe = done & (old == DOWN) & ~m
             new[probe] = PROBE
             r = rows[probe]
             p1[r, sw_h[r]] = self.params[r, st_h[r]] - c.probe_depth
             lost = done & (old == PROBE) & ~touch
-            new[lost] = DONE
+            new[lost] = HOLD
             p1[lost] = self.params[lost]
         else:
             m = done & (old == DOWN)
-        # a touched foot is pressed `press` further by the next shift: it
-        # loads the new stance leg against the servos' and ground's compliance
-        landed_h = self.params[rows, sw_h] - np.where(
-            touch, getattr(c, "press", 0.0), 0.0
-        )
-        other_h = self.params[rows, st_h].copy()
         self.steps[m & ~self.closing] += 1
         fin = m & self.closing
         new[fin] = CENTER
@@ -308,49 +412,41 @@ class Sequencer(abc.ABC):
             shift = nxt
         new[shift] = SHIFT
         r = rows[shift]
-        p1[r, ROLL] = np.where(self.stance[r] == LEFT, c.shift_roll, -c.shift_roll)
+        left = self.stance[r] == LEFT
+        p1[r, ROLL] = np.where(left, c.shift_roll, -c.shift_roll)
+        p1[r, LEAN] = 0.0  # upright in double support
         xs = self.p1[r, st_x[r]]
         p1[r, st_x[r]] = 0.0  # body forward over the stance foot
         p1[r, sw_x[r]] = self.p1[r, sw_x[r]] - xs  # swing foot stays planted
-        if self.guided:
-            # keep the leg lengths where the feet found the ground: the new
-            # stance leg is the one that just landed (its old swing columns)
-            ctr = 0.5 * (landed_h[r] + other_h[r])
-            p1[r, st_h[r]] = landed_h[r] - ctr
-            p1[r, sw_h[r]] = other_h[r] - ctr + c.unload
-        else:
-            p1[r, sw_h[r]] = c.unload
-            p1[r, st_h[r]] = 0.0
+        # both legs back to their nominal length (the swing leg unloaded):
+        # a leg that kept the length at which its foot touched left the
+        # other foot loaded on bumps, and the gate shut (docs/gait.md)
+        p1[r, sw_h[r]] = c.unload
+        p1[r, st_h[r]] = 0.0
 
         m = done & (old == SHIFT)
         new[m] = WAIT
-        if self.guided:
-            # while the gate is shut, shorten the swing leg further: the
-            # weight moves on until the stance foot reads V_REF
-            r = rows[m]
-            p1[r, sw_h[r]] = self.p1[r, sw_h[r]] + c.wait_unload
+        r = rows[m]
+        p1[r, sw_h[r]] = self.p1[r, sw_h[r]] + c.wait_unload
         m = done & (old == WAIT)
         new[m] = LIFT
         r = rows[m]
-        if self.guided:
-            p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height
-        else:
-            p1[r, sw_h[r]] = c.unload + c.lift_height
+        p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height
+        # single support: lean the upper body over the stance foot
+        p1[r, LEAN] = np.where(self.stance[r] == LEFT, self.lean, -self.lean)
         m = done & (old == LIFT)
         new[m] = SWING
         r = rows[m]
         p1[r, sw_x[r]] = np.where(self.closing[r], 0.0, c.step_length)
+        self.base_sum[m] = 0.0
+        self.base_n[m] = 0
         m = done & (old == SWING)
         new[m] = DOWN
         r = rows[m]
-        if self.guided:
-            # aim at the stance foot's level, land_height short
-            p1[r, sw_h[r]] = self.params[r, st_h[r]] + c.land_height
-        else:
-            p1[r, sw_h[r]] = c.land_height
-        m = done & (old == LIFT)
-        self.base_sum[m] = 0.0
-        self.base_n[m] = 0
+        # aim at the stance foot's level, land_height short, upright again:
+        # the lean lowers the swing hip back as the foot goes down
+        p1[r, sw_h[r]] = self.params[r, st_h[r]] + c.land_height
+        p1[r, LEAN] = 0.0
         m = done & (old == CENTER)
         new[m] = DONE
 
@@ -362,5 +458,12 @@ class Sequencer(abc.ABC):
         self.p0[col] = self.params[col]
         self.p1[col] = p1[col]
         self.c0[col] = t
-        self.cdur = np.where(col, self._duration()[:, None], self.cdur)
+        dur = self._duration()[:, None]
+        # the lean blends over the lift and the swing
+        dur = np.where(
+            (new == LIFT)[:, None] & (np.arange(NPARAM) == LEAN),
+            c.lift_time + c.swing_time,
+            dur,
+        )
+        self.cdur = np.where(col, dur, self.cdur)
         self.clin = np.where(col, (new == PROBE)[:, None], self.clin)

@@ -7,7 +7,9 @@
 
 The weight shift onto the stance foot is commanded; the lift of the other
 leg waits until the stance foot's sampled voltage exceeds V_REF, i.e. until
-the swing foot is (nearly) unloaded, however long the ground takes.
+the swing foot is (nearly) unloaded, however long the ground takes. The
+swing foot goes down until its own voltage reports contact; only then does
+the next shift begin.
 """
 
 from __future__ import annotations
@@ -22,25 +24,23 @@ from ._gait import LEFT, SHIFT, WAIT, GaitConfig, Sequencer
 
 @dataclass(kw_only=True, frozen=True)
 class Table2Config(GaitConfig):
-    """GaitConfig plus the threshold. v_ref [V]: between the double-support
-    readout (~0.60 V, 6.7 N per foot) and the single-support one (~0.84 V,
-    13.4 N): 0.75 V is 11.3 N, 84 % of the weight on the stance foot."""
+    """GaitConfig plus the threshold and the touchdown sensing. v_ref [V]:
+    between the double-support readout (~0.60 V, 6.7 N per foot) and the
+    single-support one (~0.84 V, 13.4 N): 0.75 V is 11.3 N, 84 % of the
+    weight on the stance foot."""
 
     v_ref: float = 0.75
     # the gate is read from this fraction of shift_time on (1: only after
-    # the shift); an open gate lifts the leg while the shift finishes
-    gate_from: float = 1.0
+    # the shift); an open gate lifts the leg while the shift finishes, so a
+    # ground that takes the weight quickly walks faster
+    gate_from: float = 0.7
     # consecutive samples above v_ref that open the gate: a landing or
     # contact spike of a few ms must not lift the leg
     gate_samples: int = 3
-    # sensor-guided touchdown (docs/gait.md), off by default (0): it did
-    # not reduce falls on the rough presets and cost steps on smooth-soft
-    touch_margin: float = 0.0  # [V] above the swing foot's unloaded level
+    # touchdown: the swing foot's sample this far above its unloaded level
+    touch_margin: float = 0.03  # [V]
     probe_depth: float = 0.01  # [m] lowest probe target below the stance foot
     probe_speed: float = 0.03  # [m/s]
-    press: float = 0.0  # [m] the shift pushes a touched foot this far down
-    wait_unload: float = 0.006  # [m] extra swing-leg shortening while gated
-    wait_unload_time: float = 0.6  # [s] over this time
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -52,17 +52,13 @@ class Table2Config(GaitConfig):
             )
         if not 0 <= self.gate_from <= 1:
             raise ValueError(f"gate_from = {self.gate_from!r}: must be in [0, 1]")
-        if not self.touch_margin < 1:
+        if not 0 < self.touch_margin < 1:
             raise ValueError(
-                f"touch_margin = {self.touch_margin!r}: must be in [0, 1) V"
+                f"touch_margin = {self.touch_margin!r}: must be in (0, 1) V"
             )
         if self.probe_depth > 0.03:
             raise ValueError(
                 f"probe_depth = {self.probe_depth!r}: must be in [0, 0.03] m"
-            )
-        if self.wait_unload > 0.02:
-            raise ValueError(
-                f"wait_unload = {self.wait_unload!r}: must be in [0, 0.02] m"
             )
         if self.probe_speed <= 0:
             raise ValueError(f"probe_speed = {self.probe_speed!r}: must be > 0")
@@ -72,9 +68,11 @@ class Table2Config(GaitConfig):
 class Table2(Sequencer):
     """Batch Table II controller: step(v_adc (nsim, 2) [V], t [s]) -> targets."""
 
+    sensed = True
+
     @property
-    def guided(self) -> bool:
-        return self.config.touch_margin > 0
+    def gate_from(self) -> float:
+        return self.config.gate_from
 
     def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
         return v_swing > base + self.config.touch_margin

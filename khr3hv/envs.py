@@ -39,8 +39,8 @@ OBSERVATIONS = ("foot_adc", "foot_volts", "joint_pos", "joint_vel", "ctrl")
 # primitive (controllers._gait): weight-shift roll [rad], each foot's x
 # relative to its hip [m], each foot's lift [m].
 PRIMITIVE_NAMES = ("roll", "x_left", "x_right", "lift_left", "lift_right")
-PRIMITIVE_MIN = np.array([-_gait._ANKLE_ROLL_MAX, -0.05, -0.05, 0.0, 0.0])
-PRIMITIVE_MAX = np.array([_gait._ANKLE_ROLL_MAX, 0.05, 0.05, 0.04, 0.04])
+PRIMITIVE_MIN = np.array([-_gait.ANKLE_ROLL_MAX, -0.05, -0.05, 0.0, 0.0])
+PRIMITIVE_MAX = np.array([_gait.ANKLE_ROLL_MAX, 0.05, 0.05, 0.04, 0.04])
 
 _UNSTABLE = (
     mujoco.mjtWarning.mjWARN_BADQPOS,

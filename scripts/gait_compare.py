@@ -1,24 +1,34 @@
-"""open-loop vs table2 per preset (docs/gait.md): 5 seeds, 10 s, same gait
-parameters; open-loop waits dwell_time instead of the sensor gate.
+"""table2 against the clock-driven open-loop, per preset (README, docs/gait.md):
+falls, speed, mean step duration, transit delay next to the paper's
+tau_n = W / v. Same gait parameters; open-loop waits dwell_time instead of
+the sensor gate and puts the foot down on its clock.
 
-.venv/bin/python scripts/gait_compare.py [--seeds 5] [--nthread 0]
-    [--presets non-smooth-hard non-smooth-soft] [--set table2.gate_from=0.7]
+.venv/bin/python scripts/gait_compare.py [--seeds 20] [--first 0]
+    [--duration 20] [--nthread 0] [--presets ...] [--controllers ...]
+    [--set table2.gate_from=0.7]
 """
 
 import argparse
+import time
 
-from khr3hv import episode
+import numpy as np
+
+from khr3hv import episode, robot
 from khr3hv.mcu import ADCConfig
 
+G = 9.81  # [m/s^2]
 PRESETS = ("smooth-hard", "smooth-soft", "non-smooth-hard", "non-smooth-soft")
+CONTROLLERS = ("table2", "open-loop")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first", type=int, default=0, help="first seed")
     ap.add_argument("--nthread", type=int, default=0)
-    ap.add_argument("--duration", type=float, default=10.0, help="[s]")
-    ap.add_argument("--presets", nargs="+", default=PRESETS, choices=PRESETS)
+    ap.add_argument("--duration", type=float, default=20.0, help="[s]")
+    ap.add_argument("--presets", nargs="+", default=PRESETS)
+    ap.add_argument("--controllers", nargs="+", default=CONTROLLERS)
     ap.add_argument(
         "--set",
         action="append",
@@ -27,20 +37,21 @@ def main() -> None:
         help="override a controller config field (repeatable)",
     )
     a = ap.parse_args()
-    over: dict[str, dict] = {"open-loop": {}, "table2": {}}
+    over: dict[str, dict] = {c: {} for c in a.controllers}
     for item in a.set:
         key, _, value = item.partition("=")
         ctl, _, fld = key.partition(".")
         if ctl not in over or not fld or not value:
-            ap.error(f"--set {item!r}: expected open-loop|table2.FIELD=VALUE")
+            ap.error(f"--set {item!r}: expected CONTROLLER.FIELD=VALUE")
         over[ctl][fld] = int(value) if value.isdigit() else float(value)
     print(
-        "| preset | controller | falls | steps (min/mean) "
-        "| distance m (min/mean) | mean step s |"
+        "| preset | controller | falls | speed m/s (min / mean) | mean step s "
+        "| transit delay ms | tau_n = W / v ms | wall s |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
+    seeds = range(a.first, a.first + a.seeds)
     for name in a.presets:
-        for ctl in ("open-loop", "table2"):
+        for ctl in a.controllers:
             cfg = episode.EpisodeConfig(
                 terrain=name,
                 controller=ctl,
@@ -48,12 +59,20 @@ def main() -> None:
                 duration=a.duration,
                 controller_config=over[ctl] or None,
             )
-            s = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread).summary()
+            t = time.perf_counter()
+            r = episode.run(cfg, seeds=seeds, nthread=a.nthread)
+            s, m = r.summary(), r.metrics
+            v = m["distance_m"] / a.duration
+            # the paper's estimate: W the ground's sinkage under the robot's
+            # weight on one foot (m g / k_g), v the measured landing speed
+            k = r.terrains[0].get("stiffness")
+            land = float(np.nanmean(m["mean_land_speed_m_s"]))
+            tau = 1e3 * robot.MASS * G / k / land if k else float("nan")
             print(
                 f"| {name} | {ctl} | {s['falls']}/{s['episodes']} | "
-                f"{s['steps_min']} / {s['steps_mean']:.1f} | "
-                f"{s['distance_min_m']:.3f} / {s['distance_mean_m']:.3f} | "
-                f"{s['mean_step_s']:.2f} |",
+                f"{v.min():.3f} / {v.mean():.3f} | {s['mean_step_s']:.3f} | "
+                f"{1e3 * s['mean_transit_delay_s']:.0f} | {tau:.1f} | "
+                f"{time.perf_counter() - t:.0f} |",
                 flush=True,
             )
 

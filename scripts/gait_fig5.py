@@ -1,7 +1,8 @@
-"""Fig. 5 analogue: left/right foot x over a 10 s table2 episode on each of
+"""Fig. 5 analogue: left/right foot x over a 20 s table2 episode on each of
 the four presets (seed 0), into docs/gait_fig5.png.
 
 .venv/bin/python scripts/gait_fig5.py [--out docs/gait_fig5.png] [--force]
+    [--duration 20] [--seed 0]
 """
 
 import argparse
@@ -18,6 +19,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/gait_fig5.png"))
     ap.add_argument("--controller", default="table2")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--duration", type=float, default=20.0, help="[s]")
     ap.add_argument("--force", action="store_true", help="overwrite --out")
     a = ap.parse_args()
     if a.out.exists() and not a.force:
@@ -30,12 +32,18 @@ def main() -> None:
     fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     for ax, name in zip(axes, PRESETS, strict=True):
         cfg = episode.EpisodeConfig(
-            terrain=name, controller=a.controller, adc=ADCConfig(noise=0.005)
+            terrain=name,
+            controller=a.controller,
+            adc=ADCConfig(noise=0.005),
+            duration=a.duration,
         )
         r = episode.run(cfg, seeds=[a.seed], trace=True)
         t, x = r.trace["time"], r.trace["foot_x"][:, 0]
         ax.plot(t, 1e3 * x[:, 0], label="left foot")
         ax.plot(t, 1e3 * x[:, 1], label="right foot")
+        if name.startswith("non-smooth"):
+            flat = 1e3 * r.terrains[0]["flat_start"]
+            ax.axhline(flat, color="0.5", lw=0.8, ls=":", label="bumps begin")
         m = r.per_episode()[0]
         fell = f", fell at {m['fall_time_s']:.1f} s" if m["fell"] else ""
         ax.set_title(
@@ -45,6 +53,7 @@ def main() -> None:
         ax.set_ylabel("x [mm]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper left")
+    axes[2].legend(loc="upper left")
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{a.controller}, seed {a.seed}: foot positions (cf. paper Fig. 5)")
     fig.tight_layout()

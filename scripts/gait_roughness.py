@@ -1,42 +1,55 @@
-"""Fall rate against ground roughness (docs/gait.md): the non-smooth
-presets' height field with its RMS height varied and a small flat start, so
-the whole walk is on bumps; table2 and open-loop, same seeds.
+"""Fall rate against ground roughness (README, docs/gait.md): the non-smooth
+presets' height field (l = 3 cm, flat for x <= 5 cm) with its RMS height
+varied; table2 and open-loop on the same seeds; a table on stdout and a
+figure.
 
-.venv/bin/python scripts/gait_roughness.py [--amplitudes 0 0.5 1 1.5 2]
-    [--preset non-smooth-hard] [--flat-start 0.03] [--seeds 10] [--nthread 0]
+.venv/bin/python scripts/gait_roughness.py [--amplitudes 0 1 2 3 4]
+    [--preset non-smooth-hard] [--seeds 10] [--duration 20] [--nthread 0]
+    [--out docs/gait_roughness.png] [--force]
 """
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
 from khr3hv import episode, terrains
 from khr3hv.mcu import ADCConfig
 
+CONTROLLERS = ("table2", "open-loop")
+
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--amplitudes", type=float, nargs="+", default=[0, 0.5, 1, 1.5, 2])
+    ap.add_argument(
+        "--amplitudes", type=float, nargs="+", default=[0, 1, 2, 3, 4], help="[mm]"
+    )
     ap.add_argument(
         "--preset",
         default="non-smooth-hard",
         choices=["non-smooth-hard", "non-smooth-soft"],
     )
-    ap.add_argument("--flat-start", type=float, default=0.03, help="[m]")
     ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--duration", type=float, default=10.0, help="[s]")
+    ap.add_argument("--duration", type=float, default=20.0, help="[s]")
     ap.add_argument("--nthread", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("docs/gait_roughness.png"))
+    ap.add_argument("--force", action="store_true", help="overwrite --out")
     a = ap.parse_args()
+    if a.out.exists() and not a.force:
+        ap.error(f"--out {a.out} exists; pass --force to overwrite it")
     base = terrains.get(a.preset)
     print(
-        f"{a.preset} height field, flat start {a.flat_start} m, "
+        f"{a.preset} height field, flat for x <= {base.flat_start} m, "
         f"l = {base.correlation_length} m, {a.duration:g} s, seeds 0..{a.seeds - 1}"
     )
-    print("| RMS height mm | controller | falls | steps (mean) | distance m (median) |")
-    print("|---|---|---|---|---|")
+    print("| RMS height mm | controller | falls | speed m/s (median) |")
+    print("|---|---|---|---|")
+    rate = {c: [] for c in CONTROLLERS}
     for amp in a.amplitudes:
-        ground = terrains.replace(base, amplitude=amp * 1e-3, flat_start=a.flat_start)
-        for ctl in ("open-loop", "table2"):
+        ground = terrains.replace(
+            base, amplitude=amp * 1e-3, height_range=max(0.02, 6 * amp * 1e-3)
+        )
+        for ctl in CONTROLLERS:
             cfg = episode.EpisodeConfig(
                 terrain=ground,
                 controller=ctl,
@@ -44,11 +57,31 @@ def main() -> None:
                 duration=a.duration,
             )
             m = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread).metrics
+            falls = int(m["fell"].sum())
+            rate[ctl].append(falls / a.seeds)
             print(
-                f"| {amp:g} | {ctl} | {int(m['fell'].sum())}/{a.seeds} | "
-                f"{m['steps'].mean():.1f} | {np.median(m['distance_m']):.3f} |",
+                f"| {amp:g} | {ctl} | {falls}/{a.seeds} | "
+                f"{np.median(m['distance_m']) / a.duration:.3f} |",
                 flush=True,
             )
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for ctl, mark in zip(CONTROLLERS, ("o-", "s--"), strict=True):
+        ax.plot(a.amplitudes, 100 * np.array(rate[ctl]), mark, label=ctl)
+    ax.set_xlabel("RMS height of the ground [mm] (correlation length 3 cm)")
+    ax.set_ylabel(f"episodes fallen in {a.duration:g} s [%]")
+    ax.set_ylim(-5, 105)
+    ax.set_title(f"{a.preset} ground, {a.seeds} seeds per point")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(a.out, dpi=120)
+    print(f"wrote {a.out}")
 
 
 if __name__ == "__main__":

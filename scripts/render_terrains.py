@@ -21,8 +21,9 @@ OTHERS = ["rough-large", "stairs-up", "obstacles", "slope-5deg"]
 
 
 def height_map(terrain, x, y):
+    # the geometry alone: a compliant ground's spring rides on the feet
     spec = mujoco.MjSpec()
-    terrain.add_to(spec)
+    T.replace(terrain, stiffness=None).add_to(spec)
     m = spec.compile()
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -59,10 +60,10 @@ def main():
     ap.add_argument("--cell", type=float, default=0.004, help="pixel size [m]")
     args = ap.parse_args()
     # the walking region: +x from the origin, feet at y = +-0.045
-    x = np.arange(-0.1, 0.6, args.cell)
+    x = np.arange(-0.1, 1.0, args.cell)
     y = np.arange(-0.12, 0.12, args.cell)
     rows = [PAPER, OTHERS]
-    fig, axes = plt.subplots(4, 2, figsize=(11, 8.5), constrained_layout=True)
+    fig, axes = plt.subplots(4, 2, figsize=(13, 8.5), constrained_layout=True)
     for col, names in enumerate(rows):
         for r, name in enumerate(names):
             t = T.preset(name)
@@ -85,8 +86,8 @@ def main():
             ax.tick_params(labelsize=6)
             fig.colorbar(im, ax=ax, shrink=0.8, label="z [mm]")
     fig.suptitle(
-        "khr3hv terrain presets (dotted: foot tracks; compliant grounds are "
-        "two sprung plates split at y = 0)",
+        "khr3hv terrain presets, the first metre (dotted: foot tracks; a "
+        "compliant ground's spring k_g rides under each sole)",
         fontsize=9,
     )
     fig.savefig(args.out, dpi=110)

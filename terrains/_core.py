@@ -210,9 +210,10 @@ class Rough(Terrain):
     cell_size: height-field grid spacing [m] (<= l / 4).
     height_range: vertical range [m] of the height field, centred on z = 0;
       amplitude must be <= height_range / 6 (peaks beyond +-3 RMS are clipped).
-    flat_start: radius [m] around the origin kept flat at z = 0 (blended to
-      the rough field over 2 correlation lengths), so a robot started at the
-      origin with its feet at z = 0 is not launched out of the bumps.
+    flat_start: the ground is flat at z = 0 for x <= flat_start [m] (blended
+      to the rough field over one correlation length beyond it), so a robot
+      started at the origin with its feet at z = 0 is not launched out of
+      the bumps; the KHR-3HV's toes are at x = 0.054 m.
     """
 
     kind: ClassVar[str] = "rough"
@@ -221,14 +222,13 @@ class Rough(Terrain):
     correlation_length: float = 0.03
     cell_size: float = 0.005
     height_range: float = 0.02
-    flat_start: float = 0.1
+    flat_start: float = 0.05
 
     def _check(self) -> None:
         c = type(self).__name__
-        if not (0 <= self.flat_start <= min(self.extent) / 2):
-            raise _bad(
-                c, "flat_start", self.flat_start, f"in [0, {min(self.extent) / 2:g}] m"
-            )
+        x1 = self.center[0] + self.extent[0] / 2
+        if not (0 <= self.flat_start <= x1):
+            raise _bad(c, "flat_start", self.flat_start, f"in [0, {x1:g}] m")
         if not (0 < self.height_range <= 1):
             raise _bad(c, "height_range", self.height_range, "in (0, 1] m")
         if not (0 <= self.amplitude <= self.height_range / 6):
@@ -290,10 +290,9 @@ class Rough(Terrain):
         """height_grid() with the flat start area: what the model holds."""
         h = self.height_grid()
         if self.flat_start > 0:
-            x, y = self.grid()
-            r = np.hypot(x[None, :], y[:, None])
-            u = np.clip((r - self.flat_start) / (2 * self.correlation_length), 0, 1)
-            h = h * u * u * (3 - 2 * u)
+            x, _ = self.grid()
+            u = np.clip((x - self.flat_start) / self.correlation_length, 0, 1)
+            h = h * (u * u * (3 - 2 * u))[None, :]
         return h
 
     def _heights(self):

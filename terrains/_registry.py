@@ -17,15 +17,21 @@ from ._core import Flat, Obstacles, Rough, Slope, Steps, Terrain, from_dict, rep
 HARD = dict(stiffness=1e5, damping=750.0, plate_mass=0.5)
 SOFT = dict(stiffness=5e3, damping=500.0, plate_mass=0.5)
 ROUGH = dict(amplitude=0.002, correlation_length=0.03, cell_size=0.005)
+# rough ground ahead of the robot: 1.75 m of it for a 20 s walk
+AHEAD = dict(extent=(2.0, 0.6), center=(0.8, 0.0))
 
 PRESETS: dict[str, Callable[[], Terrain]] = {
-    "smooth-hard": lambda: Flat(**HARD),
-    "smooth-soft": lambda: Flat(**SOFT),
-    "non-smooth-hard": lambda: Rough(**HARD, **ROUGH, seed=1),
-    "non-smooth-soft": lambda: Rough(**SOFT, **ROUGH, seed=1),
+    "smooth-hard": lambda: Flat(**HARD, **AHEAD),
+    "smooth-soft": lambda: Flat(**SOFT, **AHEAD),
+    "non-smooth-hard": lambda: Rough(**HARD, **ROUGH, **AHEAD, seed=1),
+    "non-smooth-soft": lambda: Rough(**SOFT, **ROUGH, **AHEAD, seed=1),
     "rigid-flat": lambda: Flat(),
     "rough-large": lambda: Rough(
-        amplitude=0.004, correlation_length=0.06, cell_size=0.01, height_range=0.03
+        amplitude=0.004,
+        correlation_length=0.06,
+        cell_size=0.01,
+        height_range=0.03,
+        **AHEAD,
     ),
     "stairs-up": lambda: Steps(height=0.01, run=0.1, count=3, **HARD),
     "stairs-down": lambda: Steps(height=-0.01, run=0.1, count=3, **HARD),

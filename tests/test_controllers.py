@@ -10,7 +10,9 @@ from khr3hv import controllers, robot
 from khr3hv.mcu import MCU, ADCConfig
 
 LOW, HIGH = 0.60, 0.85  # double- and single-support readouts [V]
+OFF = 0.45  # an unloaded foot [V]
 DT = 0.01
+AIR = (g.LIFT, g.SWING, g.DOWN, g.PROBE)
 
 
 def run(ctl, volts_fn, seconds):
@@ -23,11 +25,18 @@ def run(ctl, volts_fn, seconds):
     return log
 
 
-def loaded_stance(t, ctl):
-    """The foot the controller shifted onto reads HIGH once the shift is done."""
+def loaded_stance(t, ctl, ground=0.0):
+    """The foot the controller shifted onto reads HIGH once the shift is done
+    and while the other is up; a swing foot reads OFF in the air and LOW once
+    its lift param is down to `ground` [m] (flat ground: 0)."""
     v = np.full((ctl.nsim, 2), LOW)
-    waiting = ctl.phase == g.WAIT
-    v[waiting, ctl.stance[waiting]] = HIGH
+    rows = np.arange(ctl.nsim)
+    single = (ctl.phase == g.WAIT) | np.isin(ctl.phase, AIR)
+    v[rows[single], ctl.stance[single]] = HIGH
+    swing = 1 - ctl.stance
+    h = ctl.params[rows, np.where(swing == g.LEFT, g.HL, g.HR)]
+    up = np.isin(ctl.phase, AIR) & (h > ground + 1e-9)
+    v[rows[up], swing[up]] = OFF
     return v
 
 
@@ -293,39 +302,104 @@ def test_land_height_and_crouch():
         controllers.Table2Config(land_height=0.1)
 
 
-def test_guided_touchdown_stops_at_contact_and_probes_without():
-    """touch_margin > 0: a swing foot whose sample rises above its SWING mean
-    stops lowering and keeps that leg length; one that never does is lowered
-    (PROBE) to probe_depth below the stance foot and then held there: the
-    weight never shifts onto it (no blind step), the robot keeps its stance."""
-    c = controllers.make("table2", 2, touch_margin=0.03, wait_unload=0.0)
-    t, touch_h, probed, shifted_blind = 0.0, None, False, False
+def test_touchdown_stops_at_contact_and_holds_without():
+    """table2's swing foot goes down until its own sample rises touch_margin
+    above its unloaded (SWING) level: an early touch ends DOWN at once; a
+    foot that never reports contact is lowered (PROBE) to probe_depth below
+    the stance foot and then held there (HOLD): the weight never shifts onto
+    it (no blind step), the robot keeps its stance."""
+    c = controllers.make("table2", 2)
+    t, touch = 0.0, [None, None]
+    shifted_blind = False
     while t < 10:
-        v = loaded_stance(t, c)
-        down = (c.phase == g.DOWN) & (c.params[:, g.HR] < 0.01)
-        v[0, 1] = np.where(down[0], LOW + 0.05, v[0, 1])  # sim 0 touches
-        v[1, 1] = LOW if c.phase[1] in (g.DOWN, g.PROBE) else v[1, 1]  # never
+        v = loaded_stance(t, c, ground=0.008)  # sim 0: ground 8 mm up
+        if c.phase[1] in (g.DOWN, g.PROBE):
+            v[1, 1] = OFF  # sim 1: never touches
         c.step(v, t)
-        if c.steps[0] == 1 and touch_h is None:
-            touch_h, c1 = c.p0[0, g.HR], c.p1[0].copy()
-        probed |= c.phase[1] == g.PROBE
-        shifted_blind |= probed and c.phase[1] == g.SHIFT
+        for i in range(2):
+            if touch[i] is None and c.steps[i] == 1:
+                touch[i] = (t, c.p0[i, g.HR])
+        shifted_blind |= c.phase[1] == g.SHIFT and c.steps[1] > 0
         t += DT
-    assert c.steps[0] >= 1 and probed
-    assert c.steps[1] == 0 and not shifted_blind and c.phase[1] == g.DONE
-    held = c.ctrl[1].copy()
-    c.step(np.array([[LOW, LOW], [0.9, LOW]]), t)
-    np.testing.assert_allclose(c.ctrl[1], held)  # the stance is held
-    # sim 0: touched on the way down, 0 < h < 10 mm above the stance foot
-    assert 0.0 < touch_h < 0.01
-    # the shift keeps the landed leg's length relative to the other (centred)
-    assert c1[g.HR] - (c1[g.HL] - c.config.unload) == pytest.approx(touch_h)
-    # sim 1 is held at the probe's bottom: probe_depth below the stance foot
+    # sim 0 touched 8 mm up, early in DOWN, and walked on
+    assert touch[0] is not None and c.steps[0] >= 2
+    assert touch[0][1] == pytest.approx(0.008, abs=2e-3)
+    # sim 1 probed and holds its stance at the probe's bottom
+    assert touch[1] is None and not shifted_blind and c.phase[1] == g.HOLD
     assert c.params[1, g.HR] == pytest.approx(-c.config.probe_depth, abs=1e-3)
+    held = c.ctrl[1].copy()
+    c.step(np.array([[LOW, LOW], [0.9, 0.9]]), t)
+    np.testing.assert_allclose(c.ctrl[1], held)
 
 
-def test_guided_touchdown_off_by_default():
+def test_open_loop_puts_the_foot_down_on_its_clock():
+    """open-loop never probes: DOWN ends after down_time whatever the feet
+    read, and the next shift starts."""
+    c = controllers.make("open-loop", 1)
+    log = run(c, lambda t, ctl: np.full((1, 2), OFF), 6.0)
+    phases = np.array([p[0] for _, p, _, _ in log])
+    assert not np.isin(phases, (g.PROBE, g.HOLD)).any()
+    assert c.steps[0] >= 2
+
+
+def test_gate_shut_shortens_the_swing_leg_then_holds():
+    """While the stance foot reads below V_REF the swing leg shortens
+    wait_unload more over wait_unload_time (the weight moves on), then it
+    stays there: no lift without the gate."""
     c = controllers.make("table2", 1)
-    assert not c.guided
-    log = run(c, loaded_stance, 8.0)
-    assert not any((p == g.PROBE).any() for _, p, _, _ in log)
+    cfg = c.config
+    t = wait_all(c)
+    h0 = c.params[0, g.HR]
+    for _ in range(round(2 * cfg.wait_unload_time / DT)):
+        c.step(np.full((1, 2), LOW), t)
+        t += DT
+    assert c.phase[0] == g.WAIT
+    assert c.params[0, g.HR] - h0 == pytest.approx(cfg.wait_unload, abs=1e-5)
+    assert cfg.unload + cfg.wait_unload == pytest.approx(c.params[0, g.HR])
+
+
+def test_lean_meets_the_com_target():
+    """The upper-body lean is solved from the model's centre of mass: with
+    the other foot up, the CoM is com_target outboard of the stance ankle
+    roll axis, for either stance foot; a target out of reach is refused."""
+    for com in (0.009, 0.012):
+        cfg = controllers.Table2Config(com_target=com)
+        p = np.zeros(g.NPARAM)
+        p[g.ROLL], p[g.LEAN], p[g.HR], p[g.CROUCH] = (
+            cfg.shift_roll,
+            cfg.lean,
+            cfg.lift_height,
+            1.0,
+        )
+        assert g.com_in_sole(p, cfg.bend, "left")[1] == pytest.approx(com, abs=1e-5)
+        q = p.copy()
+        q[g.ROLL], q[g.LEAN], q[g.HR], q[g.HL] = -p[g.ROLL], -p[g.LEAN], 0, p[g.HR]
+        assert -g.com_in_sole(q, cfg.bend, "right")[1] == pytest.approx(com, abs=1e-4)
+    lo, hi = g.com_range(cfg.shift_roll, cfg.bend, cfg.lift_height)
+    assert lo < 0.012 < hi
+    assert controllers.Table2Config(com_target=lo - 1e-3).lean == 0.0
+    with pytest.raises(ValueError, match="com_target"):
+        controllers.Table2Config(com_target=0.03)
+
+
+def test_lean_keeps_the_swing_foot_height():
+    """The lean turns the pelvis about the stance hip; the swing leg is
+    lengthened by what that raises its hip, so its foot stays where the
+    lift put it (model kinematics, foot flat)."""
+    import mujoco
+
+    m, d = g._com_model()
+
+    def swing_sole_z(lean):
+        p = np.zeros(g.NPARAM)
+        p[g.ROLL], p[g.LEAN], p[g.HR], p[g.CROUCH] = 0.1, lean, 0.01, 1.0
+        q = g.targets(p[None], 0.4)[0]
+        d.qpos[:] = m.key("stable").qpos
+        for i, n in enumerate(robot.ACTUATOR_NAMES):
+            d.qpos[m.joint(n).qposadr[0]] = q[i]
+        mujoco.mj_kinematics(m, d)
+        left, right = (m.body(robot.SOLE_BODIES[s]).id for s in robot.SIDES)
+        rot = d.xmat[left].reshape(3, 3)  # the stance sole is the ground's frame
+        return (rot.T @ (d.xpos[right] - d.xpos[left]))[2]
+
+    assert swing_sole_z(0.2) == pytest.approx(swing_sole_z(0.0), abs=1.5e-3)

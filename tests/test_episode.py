@@ -67,9 +67,10 @@ def test_terrain_seed_follows_episode_seed():
 
 
 def test_fall_detected():
-    # a 120 mm step (more than the 108 mm sole can bridge) topples the robot
+    # lifting a foot with almost no weight shift topples the robot
+    over = {"shift_roll": 0.01, "com_target": -0.05, "lift_height": 0.04}
     cfg = episode.EpisodeConfig(
-        duration=4.0, controller="open-loop", controller_config={"step_length": 0.12}
+        duration=4.0, controller="open-loop", controller_config=over
     )
     r = episode.run(cfg, seeds=[0])
     assert r.metrics["fell"][0] and 0 < r.metrics["fall_time_s"][0] < 4.0

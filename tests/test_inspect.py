@@ -136,7 +136,8 @@ def test_round_trip_of_a_fall(tmp_path):
 
     toml = tmp_path / "fall.toml"
     toml.write_text(
-        '[controller]\nname = "open-loop"\nshift_roll = 0.01\nlift_height = 0.04\n'
+        '[controller]\nname = "open-loop"\nshift_roll = 0.01\ncom_target = -0.05\n'
+        "lift_height = 0.04\n"
         "[run]\nduration = 3.0\n"
     )
     out = tmp_path / "run"
