@@ -8,12 +8,24 @@ docs/gait.md describes the algorithm and its parameters.
 """
 
 from ._base import Controller, config_class, make, make_config, names, register
-from ._gait import PHASES, GaitConfig, Sequencer, leg_ik, targets
+from ._gait import (
+    ANKLE_ROLL_MAX,
+    NPARAM,
+    PHASES,
+    POSTURE_COLUMNS,
+    GaitConfig,
+    Sequencer,
+    leg_ik,
+    targets,
+)
 from .open_loop import OpenLoop, OpenLoopConfig
 from .table2 import Table2, Table2Config
 
 __all__ = [
+    "ANKLE_ROLL_MAX",
+    "NPARAM",
     "PHASES",
+    "POSTURE_COLUMNS",
     "Controller",
     "GaitConfig",
     "OpenLoop",

@@ -39,6 +39,15 @@ PHASES = (
 )
 ROLL, LEAN, XL, XR, HL, HR, CROUCH = range(7)
 NPARAM = 7
+POSTURE_COLUMNS = {
+    "roll": ROLL,
+    "lean": LEAN,
+    "x_left": XL,
+    "x_right": XR,
+    "lift_left": HL,
+    "lift_right": HR,
+    "crouch": CROUCH,
+}
 LEFT, RIGHT = 0, 1
 
 THIGH = 0.065  # [m] hip pitch to knee (model README)

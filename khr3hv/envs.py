@@ -27,7 +27,6 @@ import mujoco
 import numpy as np
 
 from khr3hv import controllers, episode, robot, scene, terrains
-from khr3hv.controllers import _gait
 from khr3hv.mcu import MCU, ADCConfig
 from khr3hv.sensor import DEFAULT_PRESET, PRESETS
 
@@ -39,25 +38,19 @@ OBSERVATIONS = ("foot_adc", "foot_volts", "joint_pos", "joint_vel", "ctrl")
 # primitive (controllers._gait): weight-shift roll [rad], each foot's x
 # relative to its hip [m], each foot's lift [m].
 PRIMITIVE_NAMES = ("roll", "x_left", "x_right", "lift_left", "lift_right")
-PRIMITIVE_MIN = np.array([-_gait.ANKLE_ROLL_MAX, -0.05, -0.05, 0.0, 0.0])
-PRIMITIVE_MAX = np.array([_gait.ANKLE_ROLL_MAX, 0.05, 0.05, 0.04, 0.04])
-
-_UNSTABLE = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-)
+PRIMITIVE_MIN = np.array([-controllers.ANKLE_ROLL_MAX, -0.05, -0.05, 0.0, 0.0])
+PRIMITIVE_MAX = np.array([controllers.ANKLE_ROLL_MAX, 0.05, 0.05, 0.04, 0.04])
 
 
-_PRIMITIVE_COLS = [_gait.ROLL, _gait.XL, _gait.XR, _gait.HL, _gait.HR]
+_PRIMITIVE_COLS = [controllers.POSTURE_COLUMNS[n] for n in PRIMITIVE_NAMES]
 
 
 def primitive_targets(action: np.ndarray) -> np.ndarray:
     """Servo targets (17,) [rad] from the 5 posture parameters
     (PRIMITIVE_NAMES), by the controllers' leg IK at the stable bend."""
-    params = np.zeros((1, _gait.NPARAM))
+    params = np.zeros((1, controllers.NPARAM))
     params[0, _PRIMITIVE_COLS] = action
-    return _gait.targets(params, robot.STABLE_BEND)[0]
+    return controllers.targets(params, robot.STABLE_BEND)[0]
 
 
 class EnvConfigError(ValueError):
@@ -226,7 +219,7 @@ def _walk_task_class():
             dt = m.opt.timestep
             for _ in range(self.nstep):
                 mujoco.mj_step(m, d)
-                if any(d.warning[w].number > 0 for w in _UNSTABLE):
+                if any(d.warning[w].number > 0 for w in episode.UNSTABLE_WARNINGS):
                     self.diverged = True
                     return
                 self.energy += dt * float(

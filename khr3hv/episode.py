@@ -177,7 +177,8 @@ def sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
     return [adr[:per], adr[per:]]
 
 
-_UNSTABLE = tuple(
+# a simulation that raises one of these has diverged: it is stepped no more
+UNSTABLE_WARNINGS = tuple(
     int(w)
     for w in (
         mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -296,7 +297,7 @@ def run(
             batch.step(ids=ids, nstep=nstep)
         except mujoco.batch.SimulationError as e:
             diverged[e.ids] = True
-        diverged |= (batch.warning[:, _UNSTABLE, 1] > 0).any(1)
+        diverged |= (batch.warning[:, UNSTABLE_WARNINGS, 1] > 0).any(1)
         if diverged.any():
             m.freeze(diverged & alive)
         alive &= ~diverged

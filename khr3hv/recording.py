@@ -545,13 +545,12 @@ def open_stream(
     path=None,
     spawn: bool = False,
     connect: str | None = None,
-    recording_id: str | None = None,
 ):
     """A RecordingStream writing to `path` and/or a viewer (spawned, or the
     gRPC URL `connect`), with the blueprint."""
     import rerun as rr
 
-    rec = rr.RecordingStream("khr3hv", recording_id=recording_id)
+    rec = rr.RecordingStream("khr3hv")
     sinks = []
     if path is not None:
         sinks.append(rr.FileSink(str(path)))

@@ -396,6 +396,7 @@ def summary_from_metrics(m: dict) -> dict:
         "distance_m": _num(float(m["distance_m"])),
         "mean_step_s": _num(float(m["mean_step_s"])),
         "mean_transit_delay_s": _num(float(m["mean_transit_delay_s"])),
+        "mean_land_speed_m_s": _num(float(m["mean_land_speed_m_s"])),
         "peak_force_n": {
             "left": _num(float(m["peak_force_l_n"])),
             "right": _num(float(m["peak_force_r_n"])),

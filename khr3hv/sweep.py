@@ -42,6 +42,7 @@ METRICS = (
     ("distance_m", "float64"),
     ("mean_step_s", "float64"),
     ("mean_transit_delay_s", "float64"),
+    ("mean_land_speed_m_s", "float64"),
     ("peak_force_l_n", "float64"),
     ("peak_force_r_n", "float64"),
     ("diverged", "bool"),
@@ -452,13 +453,13 @@ def _episode_config(base: dict, point: dict):
     except ValueError as e:
         raise SpecError(f"adc{where}: {e}") from None
 
-    dur = top.get("duration", 2.0)
+    from khr3hv.scenario import DEFAULTS, check_ticks
+
+    dur = top.get("duration", DEFAULTS["duration"])
     if not (_number(dur) and 0 < dur <= 3600):
         raise SpecError(
             f"duration{where} = {dur!r} is out of range: must be in (0, 3600] s"
         )
-    from khr3hv.scenario import check_ticks
-
     try:  # episode.run refuses it, so refuse it here, before any chunk runs
         check_ticks(float(dur), adc.period)
     except ValueError as e:
@@ -947,13 +948,6 @@ def finish(out: Path, p: Plan) -> dict:
     return {"episodes": table, "summary": summary}
 
 
-SUMMARY_METRICS = (
-    ("distance_m", "distance"),
-    ("mean_step_s", "step"),
-    ("mean_transit_delay_s", "transit_delay"),
-)
-
-
 def summarize(p: Plan, table):
     """One row per point: success rate (neither fell nor diverged), counts,
     and mean and std of distance, speed, step duration and transit delay
@@ -983,8 +977,9 @@ def summarize(p: Plan, table):
             ("speed", speed),
             ("step", np.asarray(d["mean_step_s"], float)[sel]),
             ("transit_delay", np.asarray(d["mean_transit_delay_s"], float)[sel]),
+            ("land_speed", np.asarray(d["mean_land_speed_m_s"], float)[sel]),
         ):
-            unit = {"distance": "m", "speed": "mps"}.get(name, "s")
+            unit = {"distance": "m", "speed": "mps", "land_speed": "mps"}.get(name, "s")
             m, s = _mean_std(a)
             cols[f"{name}_mean_{unit}"].append(m)
             cols[f"{name}_std_{unit}"].append(s)
@@ -1058,6 +1053,8 @@ _SUMMARY_STATS = (
     "step_std_s",
     "transit_delay_mean_s",
     "transit_delay_std_s",
+    "land_speed_mean_mps",
+    "land_speed_std_mps",
 )
 _SUMMARY_FIXED = {"point_id", *_SUMMARY_STATS}
 

@@ -17,6 +17,7 @@ LABELS = {
     "distance_mean_m": "mean distance [m]",
     "step_mean_s": "mean step duration [s]",
     "transit_delay_mean_s": "mean transit delay [s]",
+    "land_speed_mean_mps": "mean landing speed [m/s]",
 }
 
 

@@ -122,7 +122,6 @@ def make_batch(
                 arr[i] = getattr(m, name)
     else:
         batch.set_models(models)
-    batch.terrains = terrains
     return batch
 
 

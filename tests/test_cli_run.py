@@ -36,6 +36,7 @@ def test_summary_schema(rerun_run):
         "distance_m",
         "mean_step_s",
         "mean_transit_delay_s",
+        "mean_land_speed_m_s",
         "peak_force_n",
         "versions",
     ):
@@ -44,6 +45,7 @@ def test_summary_schema(rerun_run):
     assert isinstance(s["steps"], int) and s["steps"] >= 1
     assert isinstance(s["distance_m"], float)
     assert s["mean_transit_delay_s"] is None or s["mean_transit_delay_s"] >= 0
+    assert s["mean_land_speed_m_s"] > 0  # feet come down
     assert set(s["peak_force_n"]) == {"left", "right"}
     # each foot carries at least half the 1.371 kg robot's weight at some point
     assert all(v > 6.7 for v in s["peak_force_n"].values())

@@ -230,3 +230,30 @@ def test_foot_mass_and_inertia_match_the_sole():
         ixx, iyy, izz = foot.inertia
         assert izz > iyy > ixx > 0 and izz >= 0.03 / 12 * (0.108**2 + 0.071**2)
         assert m.body(robot.SOLE_BODIES[side]).mass[0] == 0  # rigid: part of the foot
+
+
+@pytest.mark.parametrize("path", [ROBOT_XML, SCENE_XML], ids=lambda p: p.name)
+def test_model_file_holds_every_keyframe(path):
+    """In the spirit of MuJoCo Menagerie's model checks: the file compiles,
+    every moving body has a positive mass and a physical inertia (triangle
+    inequality), and from each keyframe 1 s of simulation holding its ctrl
+    stays finite and warning-free; on the scene's floor the standing
+    keyframes stay up. (A sole is welded to its foot and massless: the
+    foot's inertial holds the sole plate.)"""
+    m = mujoco.MjModel.from_xml_path(str(path))
+    for b in range(1, m.nbody):
+        i = m.body_inertia[b]
+        if m.body_dofnum[b] == 0:
+            continue
+        assert m.body_mass[b] > 0, m.body(b).name
+        assert all(i[k] <= i[(k + 1) % 3] + i[(k + 2) % 3] + 1e-12 for k in range(3))
+    d = mujoco.MjData(m)
+    torso = m.body(robot.TORSO_BODY).id
+    for k in range(m.nkey):
+        mujoco.mj_resetDataKeyframe(m, d, k)
+        for _ in range(round(1.0 / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+        assert np.isfinite(d.qpos).all() and np.isfinite(d.qacc).all()
+        assert not any(d.warning[w].number for w in range(len(d.warning)))
+        if path == SCENE_XML and m.key(k).name in ("stable", "lean_left", "zero"):
+            assert d.xpos[torso, 2] > 0.9 * m.key(k).qpos[2], m.key(k).name
