@@ -257,3 +257,25 @@ def test_model_file_holds_every_keyframe(path):
         assert not any(d.warning[w].number for w in range(len(d.warning)))
         if path == SCENE_XML and m.key(k).name in ("stable", "lean_left", "zero"):
             assert d.xpos[torso, 2] > 0.9 * m.key(k).qpos[2], m.key(k).name
+
+
+def test_robot_xml_opens_in_plain_mujoco():
+    """khr3hv.xml needs no plugin (a fresh interpreter that never imports
+    khr3hv opens it); the FlexiForce sensors come with scene.xml."""
+    import subprocess
+    import sys
+
+    code = (
+        "import mujoco, sys; m = mujoco.MjModel.from_xml_path(sys.argv[1]); "
+        "print(m.nu, m.nplugin)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(ROBOT_XML)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    assert out == [str(robot.NJOINT), "0"]
+    scene = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    names = {scene.sensor(i).name for i in range(scene.nsensor)}
+    assert set(robot.sensor_names("single")) <= names and scene.nplugin == 2

@@ -1,5 +1,7 @@
 <!--
-  Kondo KHR-3HV (17-servo kit) with a FlexiForce pad under each foot.
+  Kondo KHR-3HV (17-servo kit) with a sensor pad under each foot; the
+  FlexiForce sensors on the pads are in scene.xml (they need the
+  khr3hv.flexiforce plugin), so this file opens in plain MuJoCo.
   Authored for the khr3hv project from published figures only (no CAD or
   meshes from other models); licence: Apache-2.0, as the project.
   Sources of every number and the choices made: README.md next to this file.
@@ -8,13 +10,6 @@
   <compiler angle="radian" autolimits="true"/>
 
   <option timestep="0.001" integrator="implicitfast"/>
-
-  <extension>
-    <plugin plugin="khr3hv.flexiforce">
-      <instance name="left_foot_pressure_plugin"/>
-      <instance name="right_foot_pressure_plugin"/>
-    </plugin>
-  </extension>
 
   <default>
     <default class="khr3hv">
@@ -258,8 +253,6 @@
   </actuator>
 
   <sensor>
-    <plugin name="left_foot_pressure" instance="left_foot_pressure_plugin" objtype="site" objname="left_foot_pad"/>
-    <plugin name="right_foot_pressure" instance="right_foot_pressure_plugin" objtype="site" objname="right_foot_pad"/>
     <framequat name="torso_quat" objtype="site" objname="imu"/>
     <gyro name="torso_gyro" site="imu"/>
     <accelerometer name="torso_acc" site="imu"/>

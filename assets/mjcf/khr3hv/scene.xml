@@ -2,6 +2,20 @@
 <mujoco model="khr3hv scene">
   <include file="khr3hv.xml"/>
 
+  <!-- the FlexiForce pad under each foot: needs the khr3hv.flexiforce
+       plugin (import khr3hv); khr3hv.xml alone opens without it -->
+  <extension>
+    <plugin plugin="khr3hv.flexiforce">
+      <instance name="left_foot_pressure_plugin"/>
+      <instance name="right_foot_pressure_plugin"/>
+    </plugin>
+  </extension>
+
+  <sensor>
+    <plugin name="left_foot_pressure" instance="left_foot_pressure_plugin" objtype="site" objname="left_foot_pad"/>
+    <plugin name="right_foot_pressure" instance="right_foot_pressure_plugin" objtype="site" objname="right_foot_pad"/>
+  </sensor>
+
   <statistic center="0 0 0.2" extent="0.5"/>
 
   <visual>
