@@ -358,12 +358,12 @@ class Sequencer(abc.ABC):
         touch = np.zeros(self.nsim, dtype=bool)
         if self.sensed:
             v_sw = np.where(self.stance == LEFT, v[:, 1], v[:, 0])
-            sw = self.phase == SWING
+            base = self.base_sum / np.maximum(self.base_n, 1)
+            air = np.isin(self.phase, (SWING, DOWN, PROBE))
+            touch = air & (self.base_n >= 3) & self.touched(v_sw, base)
+            sw = (self.phase == SWING) & ~touch
             self.base_sum[sw] += v_sw[sw]
             self.base_n[sw] += 1
-            down = (self.phase == DOWN) | (self.phase == PROBE)
-            base = self.base_sum / np.maximum(self.base_n, 1)
-            touch = down & (self.base_n > 0) & self.touched(v_sw, base)
         self._advance(done, t, touch)
         dur = self.cdur
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -402,6 +402,11 @@ class Sequencer(abc.ABC):
             p1[lost] = self.params[lost]
         else:
             m = done & (old == DOWN)
+        # a foot that touches while still swinging (a bump, or the body
+        # tipping onto it) lands where it is
+        caught = m & (old == SWING)
+        r = rows[caught]
+        p1[r, sw_x[r]] = self.params[r, sw_x[r]]
         self.steps[m & ~self.closing] += 1
         fin = m & self.closing
         new[fin] = CENTER
@@ -424,9 +429,9 @@ class Sequencer(abc.ABC):
         left = self.stance[r] == LEFT
         p1[r, ROLL] = np.where(left, c.shift_roll, -c.shift_roll)
         p1[r, LEAN] = 0.0  # upright in double support
-        xs = self.p1[r, st_x[r]]
+        xs = p1[r, st_x[r]]  # where the new stance foot was put (or caught)
         p1[r, st_x[r]] = 0.0  # body forward over the stance foot
-        p1[r, sw_x[r]] = self.p1[r, sw_x[r]] - xs  # swing foot stays planted
+        p1[r, sw_x[r]] = p1[r, sw_x[r]] - xs  # swing foot stays planted
         # both legs back to their nominal length (the swing leg unloaded):
         # a leg that kept the length at which its foot touched left the
         # other foot loaded on bumps, and the gate shut (docs/gait.md)

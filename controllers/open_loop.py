@@ -15,11 +15,11 @@ from ._gait import GaitConfig, Sequencer
 @dataclass(kw_only=True, frozen=True)
 class OpenLoopConfig(GaitConfig):
     """GaitConfig plus dwell_time [s]: the wait after the shift, chosen as
-    about what the sensor gate takes on hard ground."""
+    about what the sensor gate takes on hard ground. No threshold: its
+    transit delay is measured against table2's default V_REF
+    (khr3hv.episode.metric_v_ref)."""
 
     dwell_time: float = 0.1
-    # kept so that metrics needing a threshold (transit delay) have one
-    v_ref: float = 0.75
 
 
 @register("open-loop", OpenLoopConfig)

@@ -151,6 +151,13 @@ def perturb_root(qpos: np.ndarray, root: int, seed: int, config: EpisodeConfig):
     qpos[root + 3 : root + 7] = quat
 
 
+def metric_v_ref(controller_config) -> float:
+    """V_REF [V] of the transit-delay metric: the controller's threshold, or
+    for a controller without one (open-loop) table2's default, so that the
+    two are measured alike."""
+    return float(getattr(controller_config, "v_ref", controllers.Table2Config.v_ref))
+
+
 def is_fall(torso_z, torso_zz):
     """The fall definition: torso height [m] below FALL_HEIGHT_FRACTION of
     the standing height, or its z axis's world-z component (the cosine of the
@@ -255,7 +262,7 @@ def run(
 
     ctl = controllers.make(config.controller, nsim, config.controller_config)
     mcu = MCU(config.adc, nsim=nsim, nchannel=2, seed=seeds)
-    v_ref = float(getattr(ctl.config, "v_ref", np.nan))
+    v_ref = metric_v_ref(ctl.config)
     ctrl[:] = ctl.reset()
 
     def read():

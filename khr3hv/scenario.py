@@ -614,7 +614,7 @@ def execute(
         os.umask(mask)
         os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes it private
         log = rec = None
-        v_ref = float(getattr(sc.config.controller_config, "v_ref", math.nan))
+        v_ref = episode.metric_v_ref(sc.config.controller_config)
         if rerun:
             rec = recording.open_stream(
                 path=tmp / "recording.rrd", spawn=spawn, connect=connect

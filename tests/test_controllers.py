@@ -403,3 +403,28 @@ def test_lean_keeps_the_swing_foot_height():
         return (rot.T @ (d.xpos[right] - d.xpos[left]))[2]
 
     assert swing_sole_z(0.2) == pytest.approx(swing_sole_z(0.0), abs=1.5e-3)
+
+
+def test_touch_while_swinging_lands_the_foot_where_it_is():
+    """A swing foot that reports contact mid-swing (a bump, or the body
+    tipping onto it) is landed there: the next shift starts at once, with
+    that foot short of step_length."""
+    c = controllers.make("table2", 1)
+    t, caught_at = 0.0, None
+    while t < 5 and caught_at is None:
+        v = loaded_stance(t, c)
+        mid = c.phase[0] == g.SWING and c.params[0, g.XR] > 0.4 * c.config.step_length
+        if mid:
+            v[0, 1] = LOW  # the right foot meets the ground half-way
+        phase = c.phase[0]
+        c.step(v, t)
+        if mid and phase == g.SWING and c.phase[0] == g.SHIFT:
+            caught_at = t
+        t += DT
+    assert caught_at is not None and c.steps[0] == 1
+    # the shift keeps that foot planted where it touched: relative to the
+    # new stance foot (right) the left foot ends behind by the caught x
+    x_caught = c.p0[0, g.XR]
+    assert 0.4 * c.config.step_length < x_caught < c.config.step_length
+    assert c.p1[0, g.XR] == 0.0
+    assert c.p1[0, g.XL] == pytest.approx(-x_caught, abs=1e-9)

@@ -251,3 +251,17 @@ def test_perturbation_turns_the_keyframe_about_world_z():
         episode.EpisodeConfig(terrain="non-smooth-soft", duration=0.3), trace=True
     )
     assert abs(r.trace["torso_pos"][-1, 0, 0] - r.trace["torso_pos"][0, 0, 0]) < 1e-3
+
+
+def test_open_loop_has_no_threshold_but_is_measured_like_table2():
+    """open-loop takes no v_ref (the CLI's --vref refuses it); its transit
+    delay is measured against table2's default V_REF."""
+    from khr3hv import controllers
+    from khr3hv.scenario import ScenarioError, resolve
+
+    with pytest.raises(TypeError):
+        controllers.OpenLoopConfig(v_ref=0.7)
+    assert episode.metric_v_ref(controllers.OpenLoopConfig()) == 0.75
+    assert episode.metric_v_ref(controllers.Table2Config(v_ref=0.7)) == 0.7
+    with pytest.raises(ScenarioError, match="no v_ref"):
+        resolve(None, controller="open-loop", vref=0.7)

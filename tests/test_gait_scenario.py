@@ -6,7 +6,7 @@ field (terrains.replace(t, seed=s)) and the initial torso offset/heading
 
 On the smooth presets the gait is held to no fall and a speed floor. On the
 non-smooth presets the walk is not yet fall-free (docs/gait.md, known
-limits: 7-8 of 20 episodes fall in 20 s); what is checked there is the
+limits: 7 and 4 of 20 episodes fall in 20 s); what is checked there is the
 paper's argument, measured: the sensor-paced gait falls less often than the
 same primitive on a clock, and still walks.
 """
