@@ -268,7 +268,7 @@ def run(
     def read():
         return foot_readings(sdata, sadr)
 
-    m = _Metrics(nsim, v_ref, period)
+    m = Metrics(nsim, v_ref, period)
     x_start = xpos[:, torso, 0].copy()
     tr = {} if trace else None
     alive = np.ones(nsim, bool)
@@ -322,8 +322,9 @@ def run(
     )
 
 
-class _Metrics:
-    """Ground-truth bookkeeping per control tick, vectorised over sims."""
+class Metrics:
+    """Ground-truth bookkeeping per control tick, vectorised over sims (also
+    what khr3hv.rrd rebuilds a recording's metrics with)."""
 
     def __init__(self, nsim: int, v_ref: float, period: float):
         self.nsim, self.v_ref, self.period = nsim, v_ref, period
@@ -420,8 +421,11 @@ __all__ = [
     "MIN_AIR_TIME",
     "MIN_LIFT",
     "NOUT",
+    "UNSTABLE_WARNINGS",
     "EpisodeConfig",
     "EpisodeResult",
+    "Metrics",
+    "metric_v_ref",
     "replace",
     "run",
 ]

@@ -1,205 +1,15 @@
 """`khr3hv inspect RECORDING.rrd`: rebuild a run's summary from the logged
-data alone (Rerun's own reader, a loopback-only server) and redraw plots."""
+data alone (khr3hv.rrd) and redraw plots."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
-import os
-import re
 import sys
-import tempfile
 from pathlib import Path
 
-import numpy as np
-
-SIDES = ("left", "right")
-
-
-class InspectError(ValueError):
-    pass
-
-
-# why a file that looks like a recording may not be readable
-_INCOMPLETE = (
-    "not a khr3hv recording, or an incomplete one (truncated, corrupt, or "
-    "from a run that was killed)"
-)
-
-
-def _check_file(path: Path) -> None:
-    if path.is_dir():
-        raise InspectError(
-            f"recording {str(path)!r} is a directory: pass its recording.rrd"
-        )
-    if not path.is_file():
-        raise InspectError(f"recording {str(path)!r} does not exist")
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4)
-    except OSError as e:
-        raise InspectError(
-            f"recording {str(path)!r} cannot be read: {e.strerror}"
-        ) from None
-    if not head:
-        raise InspectError(f"recording {str(path)!r} is empty: {_INCOMPLETE}")
-    if not head.startswith(b"RRF"):
-        hint = ""
-        if path.suffix.lower() == ".toml":
-            hint = "; a scenario file runs with `khr3hv run FILE`"
-        raise InspectError(
-            f"{str(path)!r} is not a Rerun recording (.rrd written by "
-            f"`khr3hv run`): it does not start with RRF{hint}"
-        )
-
-
-def _serve(path: Path):
-    """A loopback-only server for `path`, and what it logged while loading it
-    (Rerun reports a file it cannot load, e.g. a CRC failure, only there)."""
-    import rerun.server
-
-    log = tempfile.TemporaryFile()
-    saved = os.dup(2)
-    os.dup2(log.fileno(), 2)
-    try:
-        # loopback only: the server's default host is 0.0.0.0
-        srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(path)]})
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-    log.seek(0)
-    text = re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode("utf-8", "replace"))
-    log.close()
-    why = []
-    for line in text.splitlines():
-        failed = line.partition("Failed loading file ")[2]
-        if failed:
-            why.append(failed.split(": ", 1)[1] if ": " in failed else failed)
-        elif line.strip():
-            print(line, file=sys.stderr)  # anything else is not ours to hide
-    return srv, why
-
-
-def read_frame(path: str | Path):
-    """The recording as a pandas DataFrame indexed by sim_time (one row per
-    logged time; static data in every row)."""
-    from datafusion import col
-
-    path = Path(path)
-    _check_file(path)
-    srv, why = _serve(path)
-    try:
-        client = srv.client()
-        ds = client.get_dataset("runs")
-        try:
-            df = ds.reader(index="sim_time")
-            # the 3-D scene is not needed for the metrics: leave its columns out
-            keep = [n for n in df.schema().names if not n.startswith("/world")]
-            return df.select(*[col(n) for n in keep]).to_pandas()
-        except Exception as e:  # the reader's errors have no common type
-            reason = "; ".join(why) or str(e).strip().splitlines()[0][:160]
-            if "Index 'sim_time' does not exist" in reason:
-                reason = "no sim_time timeline"
-            raise InspectError(
-                f"recording {str(path)!r} cannot be read ({reason}): {_INCOMPLETE}"
-            ) from None
-    finally:
-        srv.shutdown()
-
-
-def _col(df, entity: str, comp: str = "Scalars:scalars"):
-    name = f"/{entity}:{comp}"
-    if name not in df.columns:
-        raise InspectError(f"recording has no {entity!r} ({name}): {_INCOMPLETE}")
-    return df[name]
-
-
-def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
-    """Per-tick arrays (as recording.Recorder.arrays names them), and the
-    scenario, from a recording's frame."""
-    sc_col = _col(df, "scenario", "TextDocument:text")
-    try:
-        scenario = json.loads(next(v for v in sc_col if v is not None)[0])
-        period = float(scenario["adc"]["period"])
-    except (StopIteration, TypeError, KeyError, IndexError, ValueError):
-        raise InspectError(
-            f"recording's scenario is missing or unreadable: {_INCOMPLETE}"
-        ) from None
-    if not (math.isfinite(period) and period > 0):
-        raise InspectError(
-            f"recording's scenario has adc.period = {period!r}: {_INCOMPLETE}"
-        )
-    # ticks: rows where the per-tick series are present
-    ref = _col(df, "torso/pos")
-    rows = ref.notna().to_numpy()
-    if not rows.any():
-        raise InspectError(f"recording holds no ticks: {_INCOMPLETE}")
-    tick = df[rows]
-    ns = tick["sim_time"].to_numpy().astype("timedelta64[ns]").astype(np.int64)
-    k = np.rint(ns * 1e-9 / period).astype(np.int64)
-    order = np.argsort(k)
-    tick, k = tick.iloc[order], k[order]
-
-    def stack(entity, rows_df=tick):
-        return np.array([np.asarray(v, np.float64) for v in _col(rows_df, entity)])
-
-    a: dict[str, np.ndarray] = {"k": k, "time": k * period}
-    for q in ("f_press", "z", "V_out", "adc", "foot_z"):
-        a[q] = np.stack([stack(f"feet/{s}/{q}")[:, 0] for s in SIDES], 1)
-    a["foot_x"] = np.stack([stack(f"legs/x/{s}")[:, 0] for s in SIDES], 1)
-    a["torso_pos"] = stack("torso/pos")
-    a["torso_zaxis"] = stack("torso/zaxis")
-    for q in ("phase", "stance", "steps"):
-        a[q] = stack(f"controller/{q}")[:, 0]
-    fin = _col(df, "episode/final_torso_pos").dropna()
-    a["final_torso_pos"] = np.asarray(fin.iloc[-1], np.float64) if len(fin) else None
-    vcol = "/feet/v_ref:Scalars:scalars"
-    v = df[vcol].dropna() if vcol in df.columns else []
-    scenario["_v_ref"] = float(v.iloc[0][0]) if len(v) else math.nan
-    return a, scenario
-
-
-def metrics(a: dict[str, np.ndarray], *, v_ref: float, period: float) -> dict:
-    """episode's ground-truth metrics recomputed from the logged arrays."""
-    from khr3hv.episode import _Metrics
-
-    m = _Metrics(1, v_ref, period)
-    alive = np.ones(1, bool)
-    for i, k in enumerate(a["k"]):
-        m.update(
-            int(k),
-            k * period,
-            a["f_press"][i][None],
-            a["V_out"][i][None],
-            a["foot_z"][i][None],
-            a["torso_pos"][i][None],
-            a["torso_zaxis"][i, 2:3],
-            alive,
-        )
-    x_start = a["torso_pos"][:1, 0]
-    fin = a["final_torso_pos"]
-    x_end = fin[:1] if fin is not None else a["torso_pos"][-1:, 0]
-    out = {k: v[0] for k, v in m.finish(x_start, x_end).items()}
-    out["touchdowns_s"] = [float(t) for t in m.touchdowns[0]]
-    return out
-
-
-def summarize(path: str | Path) -> tuple[dict, dict[str, np.ndarray], dict]:
-    """(summary like summary.json's metric fields, arrays, scenario)."""
-    from khr3hv.scenario import summary_from_metrics
-
-    df = read_frame(path)
-    try:
-        a, scenario = arrays(df)
-    except InspectError as e:
-        raise InspectError(f"{str(path)!r}: {e}") from None
-    period = float(scenario["adc"]["period"])
-    m = metrics(a, v_ref=scenario.pop("_v_ref"), period=period)
-    s = {"scenario": scenario, **summary_from_metrics(m)}
-    s["ticks"] = len(a["k"])
-    s["step_durations_s"] = [float(x) for x in np.diff(m["touchdowns_s"])]
-    return s, a, scenario
+from khr3hv.rrd import RecordingError, summarize
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -213,19 +23,21 @@ def handle(args: argparse.Namespace) -> int:
             try:
                 check_out_path(Path(args.plots), "--plots")
             except ScenarioError as e:
-                raise InspectError(str(e)) from None
+                raise RecordingError(str(e)) from None
             pdir = Path(args.plots)
             if pdir.exists() and not pdir.is_dir():
-                raise InspectError(f"--plots {str(pdir)!r} is a file, not a directory")
+                raise RecordingError(
+                    f"--plots {str(pdir)!r} is a file, not a directory"
+                )
 
             clash = [f for f in FILES if (pdir / f).exists()]
             if clash and not args.force:
-                raise InspectError(
+                raise RecordingError(
                     f"--plots {str(pdir)!r} already holds {', '.join(clash)}: "
                     "pass another directory or --force"
                 )
         s, a, scenario = summarize(args.recording)
-    except InspectError as e:
+    except RecordingError as e:
         print(f"khr3hv inspect: error: {e}", file=sys.stderr)
         return 2
     if args.json:

@@ -156,7 +156,7 @@ def test_duration_simulated_is_the_one_asked():
 def _feed(force_v_z):
     """Feed one foot's (f_press, V_out, foot z) per 10 ms tick through the
     metrics (the other foot stands loaded); returns the recorded delays."""
-    m = episode._Metrics(1, v_ref=0.75, period=0.01)
+    m = episode.Metrics(1, v_ref=0.75, period=0.01)
     pose = np.array([[0.0, 0.0, 0.3]])
     for k, (f, v, z) in enumerate(force_v_z):
         m.update(
