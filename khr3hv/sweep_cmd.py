@@ -1,0 +1,144 @@
+"""`khr3hv sweep SPEC --out DIR` and `khr3hv sweep-plot DIR`: the command
+line over khr3hv.sweep (plan, run, store, summarise) and khr3hv.sweep_plot."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+from khr3hv import sweep
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a grid/random sweep of episodes into Parquet (resumable)",
+        description="Run the episodes of a sweep spec (docs/sweep.md) into DIR; "
+        "rerunning the same command resumes a killed sweep.",
+    )
+    p.add_argument("spec", help="sweep spec (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="results directory")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="Batch threads (local: default all cores; ray: per task, default 1)",
+    )
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address (default: start a local instance)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
+
+    q = subparsers.add_parser(
+        "sweep-plot",
+        help="heatmaps of a sweep's summary (success rate, speed, ...)",
+        description="Draw heatmaps of DIR/summary.parquet into DIR/plots.",
+    )
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("--x", default=None, help="swept field on the x axis")
+    q.add_argument("--y", default=None, help="swept field on the y axis")
+    q.add_argument(
+        "--metrics",
+        default="success_rate,speed_mean_mps",
+        help="comma-separated summary columns",
+    )
+    q.add_argument(
+        "--force", action="store_true", help="replace existing plots in DIR/plots"
+    )
+    q.set_defaults(func=_cmd_plot)
+
+
+def _err(cmd: str, msg: str) -> int:
+    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _cmd_sweep(args) -> int:
+    from khr3hv.scenario import Interrupts
+
+    # the exit code comes from the signal, wherever it landed (stop.signum)
+    with Interrupts() as stop:
+        try:
+            code = _sweep(args)
+        except BaseException:
+            if stop.signum is None:
+                raise
+        if stop.signum is None:
+            return code
+        stop.shield()
+        print(
+            f"khr3hv sweep: interrupted ({signal.Signals(stop.signum).name}): "
+            "finished chunks are kept in --out; run the same command again to "
+            "resume",
+            file=sys.stderr,
+        )
+        return stop.code
+
+
+def _sweep(args) -> int:
+    if args.threads < 0:
+        return _err("sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)")
+    if args.address and args.backend != "ray":
+        return _err("sweep", "--address needs --backend ray")
+    try:
+        sweep.check_out(Path(args.out))  # before a large spec is expanded
+        p = sweep.load_spec(args.spec)
+        text = Path(args.spec).read_text()
+        res = sweep.run_sweep(
+            p,
+            args.out,
+            spec_text=text,
+            threads=args.threads,
+            backend=args.backend,
+            address=args.address,
+            progress=not args.quiet,
+        )
+    except sweep.SpecError as e:
+        return _err("sweep", str(e))
+    except OSError as e:
+        # e.g. a read-only file system; finished chunks stay in --out
+        where = f" ({e.filename})" if e.filename else ""
+        return _err(
+            "sweep", f"cannot write --out {str(args.out)!r}: {e.strerror or e}{where}"
+        )
+    if not res["ran"]:
+        print(
+            f"khr3hv sweep: nothing left to run: all {len(p.episodes)} episodes "
+            f"of this spec are already in {str(args.out)!r}; summary rebuilt "
+            "from them",
+            file=sys.stderr,
+        )
+    print(sweep.format_summary(res["summary"]))
+    print(
+        f"{len(p.episodes)} episodes ({res['ran']} run now), {len(p.points)} "
+        f"points -> {args.out}"
+    )
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from khr3hv.sweep_plot import plot
+
+    try:
+        files = plot(
+            args.dir,
+            x=args.x,
+            y=args.y,
+            metrics=[m for m in args.metrics.split(",") if m],
+            force=args.force,
+        )
+    except (sweep.SpecError, FileNotFoundError) as e:
+        return _err("sweep-plot", str(e))
+    except OSError as e:
+        where = f" ({e.filename})" if e.filename else ""
+        return _err(
+            "sweep-plot", f"cannot write {args.dir!r}/plots: {e.strerror or e}{where}"
+        )
+    for f in files:
+        print(f)
+    return 0
