@@ -15,7 +15,7 @@ import sys
 # modules that provide subcommands
 COMMANDS: tuple[str, ...] = (
     "khr3hv.sweep_cmd",
-    "khr3hv.scenario",
+    "khr3hv.run_cmd",
     "khr3hv.inspect_cmd",
     "khr3hv.view_cmd",
     "khr3hv.analyzer_cmd",
