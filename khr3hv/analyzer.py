@@ -39,12 +39,14 @@ import numpy as np
 
 from khr3hv.episode import CONTACT_FORCE, MIN_AIR_TIME
 from khr3hv.fit import TIME_MAX, VOLTS_MAX
+from khr3hv.mcu import ADCConfig
 
 BANNER = "# khr3hv-analyzer"
 HEADER = "t_us,adc_l,adc_r"
 DEFAULT_BAUD = 115200
-ADC_BITS = 10
-ADC_REF_V = 5.0
+# the Arduino's ADC is the simulated MCU's (khr3hv.mcu.ADCConfig)
+ADC_BITS = ADCConfig.bits
+ADC_REF_V = ADCConfig.full_scale
 ADC_MARGIN = 2  # counts above the unloaded level for contact in ADC logs
 PLATEAU = 0.9  # fraction of a contact's peak rise that ends loading
 SIDES = ("left", "right")
@@ -483,7 +485,8 @@ def load_rrd(path: str | os.PathLike) -> Log:
     except rrd.RecordingError as e:
         raise ValueError(f"{Path(path).name}: {e}") from None
     adc = scenario.get("adc", {})
-    lsb = float(adc.get("full_scale", ADC_REF_V)) / (1 << int(adc.get("bits", 10)))
+    bits = int(adc.get("bits", ADC_BITS))
+    lsb = float(adc.get("full_scale", ADC_REF_V)) / (1 << bits)
     # the recording logs the ADC reading in volts (counts * lsb)
     counts = np.rint(np.asarray(a["adc"], float) / lsb).astype(np.int64)
     t = np.asarray(a["time"], float)

@@ -143,9 +143,12 @@ def _differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
                 return None
             if not np.array_equal(a, b, equal_nan=True):
                 out.add(n)
-    for n in ("opt", "stat", "vis"):
-        if str(getattr(base, n)) != str(getattr(models[-1], n)):
-            return None
+    # the option, statistic and visual structs are not arrays: any model
+    # whose structs differ from the first's needs set_models
+    for m in models[1:]:
+        for n in ("opt", "stat", "vis"):
+            if str(getattr(base, n)) != str(getattr(m, n)):
+                return None
     return out
 
 
