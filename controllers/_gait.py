@@ -260,6 +260,8 @@ class Sequencer(abc.ABC):
     def __init__(self, *, nsim: int, config: GaitConfig):
         if nsim < 1:
             raise ValueError(f"nsim = {nsim!r}: must be >= 1")
+        if self.sensed and type(self).touched is Sequencer.touched:
+            raise TypeError(f"{type(self).__name__} is sensed but defines no touched()")
         self.nsim = nsim
         self.config = config
         self.lean = config.lean
@@ -306,7 +308,9 @@ class Sequencer(abc.ABC):
         """(nsim,) bool: may the swing leg lift now."""
 
     def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """(nsim,) bool: has the swing foot landed (read when `sensed`)."""
+        """(nsim,) bool: has the swing foot landed. Read only when `sensed`,
+        and a sensed subclass must define it (checked at construction); a
+        clocked one never calls it."""
         raise NotImplementedError
 
     # -- stepping ------------------------------------------------------------

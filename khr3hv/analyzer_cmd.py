@@ -10,7 +10,7 @@ import os
 import sys
 from pathlib import Path
 
-from khr3hv.cli import did_you_mean
+from khr3hv.cli import did_you_mean, error
 
 
 def register(subparsers) -> None:
@@ -72,8 +72,7 @@ def register(subparsers) -> None:
 
 
 def _err(msg: str, cmd: str) -> int:
-    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
-    return 2
+    return error(cmd, msg)
 
 
 def _input(path: str, what: str, expected: str) -> None:

@@ -22,6 +22,19 @@ COMMANDS: tuple[str, ...] = (
 )
 
 
+def error(cmd: str, msg: str) -> int:
+    """Print `khr3hv CMD: error: MSG` to stderr; the exit status 2."""
+    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def cannot_write(cmd: str, target: str, e: OSError) -> int:
+    """error() for an OSError while writing `target` (e.g. a read-only file
+    system): its reason and, where known, the file."""
+    where = f" ({e.filename})" if e.filename else ""
+    return error(cmd, f"cannot write {target}: {e.strerror or e}{where}")
+
+
 def did_you_mean(word: str, choices) -> str:
     """ " (did you mean 'x'?)" for a near miss among choices, else ""."""
     close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)

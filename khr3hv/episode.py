@@ -154,8 +154,12 @@ def perturb_root(qpos: np.ndarray, root: int, seed: int, config: EpisodeConfig):
 def metric_v_ref(controller_config) -> float:
     """V_REF [V] of the transit-delay metric: the controller's threshold, or
     for a controller without one (open-loop) table2's default, so that the
-    two are measured alike."""
-    return float(getattr(controller_config, "v_ref", controllers.Table2Config.v_ref))
+    two are measured alike. controller_config: a config, or its fields as a
+    mapping (a recording's resolved scenario)."""
+    default = controllers.Table2Config.v_ref
+    if isinstance(controller_config, dict):
+        return float(controller_config.get("v_ref", default))
+    return float(getattr(controller_config, "v_ref", default))
 
 
 def is_fall(torso_z, torso_zz):

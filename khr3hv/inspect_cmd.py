@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-import sys
 from pathlib import Path
 
+from khr3hv.cli import error
 from khr3hv.rrd import RecordingError, summarize
 
 
@@ -38,8 +37,7 @@ def handle(args: argparse.Namespace) -> int:
                 )
         s, a, scenario = summarize(args.recording)
     except RecordingError as e:
-        print(f"khr3hv inspect: error: {e}", file=sys.stderr)
-        return 2
+        return error("inspect", str(e))
     if args.json:
         print(json.dumps(s, indent=2))
     else:
@@ -49,20 +47,16 @@ def handle(args: argparse.Namespace) -> int:
         if d:
             print("  step durations    ", " ".join(f"{x:.3g}" for x in d), "s")
     if args.plots:
+        from khr3hv.cli import cannot_write
+        from khr3hv.episode import metric_v_ref
         from khr3hv.plots import plot_run
 
-        v_ref = float(scenario.get("controller", {}).get("v_ref", math.nan))
+        v_ref = metric_v_ref(scenario.get("controller", {}))
         try:
             pdir.mkdir(parents=True, exist_ok=True)
             paths = plot_run(a, pdir, v_ref=v_ref, title=scenario.get("name", ""))
         except OSError as e:
-            where = f" ({e.filename})" if e.filename else ""
-            print(
-                f"khr3hv inspect: error: cannot write --plots {str(pdir)!r}: "
-                f"{e.strerror or e}{where}",
-                file=sys.stderr,
-            )
-            return 2
+            return cannot_write("inspect", f"--plots {str(pdir)!r}", e)
         for p in paths:
             print(f"  wrote {p}")
     return 0

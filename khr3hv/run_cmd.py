@@ -8,6 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
+from khr3hv.cli import cannot_write, error
 from khr3hv.scenario import (
     URL_SCHEMES,
     Interrupts,
@@ -60,8 +61,7 @@ def handle(args: argparse.Namespace) -> int:
             )
         out = target_dir(args, sc.name)
     except ScenarioError as e:
-        print(f"khr3hv run: error: {e}", file=sys.stderr)
-        return 2
+        return error("run", str(e))
     print(
         f"khr3hv run {sc.name}: {sc.resolved['terrain']['label']}, "
         f"{sc.config.controller}, {sc.config.duration:g} s, seed {sc.seed} -> {out}",
@@ -101,17 +101,9 @@ def _execute(args, sc: Scenario, out: Path, prog) -> int:
             progress=prog,
         )
     except ScenarioError as e:
-        print(f"khr3hv run: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        # e.g. a read-only file system; execute removed its temporary directory
-        where = f" ({e.filename})" if e.filename else ""
-        print(
-            f"khr3hv run: error: cannot write the output {str(out)!r}: "
-            f"{e.strerror or e}{where}",
-            file=sys.stderr,
-        )
-        return 2
+        return error("run", str(e))
+    except OSError as e:  # execute removed its temporary directory
+        return cannot_write("run", f"the output {str(out)!r}", e)
     print(format_table(s))
     print(f"  wrote {out}/: {', '.join(s['files'])}")
     return 0

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from khr3hv import sweep
+from khr3hv.cli import cannot_write, error
 
 
 def register(subparsers) -> None:
@@ -53,11 +54,6 @@ def register(subparsers) -> None:
     q.set_defaults(func=_cmd_plot)
 
 
-def _err(cmd: str, msg: str) -> int:
-    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def _cmd_sweep(args) -> int:
     from khr3hv.scenario import Interrupts
 
@@ -82,9 +78,11 @@ def _cmd_sweep(args) -> int:
 
 def _sweep(args) -> int:
     if args.threads < 0:
-        return _err("sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)")
+        return error(
+            "sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)"
+        )
     if args.address and args.backend != "ray":
-        return _err("sweep", "--address needs --backend ray")
+        return error("sweep", "--address needs --backend ray")
     try:
         sweep.check_out(Path(args.out))  # before a large spec is expanded
         p = sweep.load_spec(args.spec)
@@ -99,13 +97,9 @@ def _sweep(args) -> int:
             progress=not args.quiet,
         )
     except sweep.SpecError as e:
-        return _err("sweep", str(e))
-    except OSError as e:
-        # e.g. a read-only file system; finished chunks stay in --out
-        where = f" ({e.filename})" if e.filename else ""
-        return _err(
-            "sweep", f"cannot write --out {str(args.out)!r}: {e.strerror or e}{where}"
-        )
+        return error("sweep", str(e))
+    except OSError as e:  # finished chunks stay in --out
+        return cannot_write("sweep", f"--out {str(args.out)!r}", e)
     if not res["ran"]:
         print(
             f"khr3hv sweep: nothing left to run: all {len(p.episodes)} episodes "
@@ -133,12 +127,9 @@ def _cmd_plot(args) -> int:
             force=args.force,
         )
     except (sweep.SpecError, FileNotFoundError) as e:
-        return _err("sweep-plot", str(e))
+        return error("sweep-plot", str(e))
     except OSError as e:
-        where = f" ({e.filename})" if e.filename else ""
-        return _err(
-            "sweep-plot", f"cannot write {args.dir!r}/plots: {e.strerror or e}{where}"
-        )
+        return cannot_write("sweep-plot", f"{args.dir!r}/plots", e)
     for f in files:
         print(f)
     return 0

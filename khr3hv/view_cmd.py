@@ -7,7 +7,7 @@ import argparse
 import os
 import sys
 
-from khr3hv.cli import did_you_mean
+from khr3hv.cli import did_you_mean, error
 
 ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
 POLICIES = ("table2", "open-loop", "random")
@@ -79,8 +79,7 @@ def handler(args: argparse.Namespace) -> int:
             args.env, terrain=args.terrain, seed=args.seed, time_limit=args.time_limit
         )
     except ValueError as e:
-        print(f"khr3hv view: error: {e}", file=sys.stderr)
-        return 2
+        return error("view", str(e))
     if args.policy == "random":
         policy = envs.RandomPolicy(env, seed=args.seed)
     else:

@@ -428,3 +428,14 @@ def test_touch_while_swinging_lands_the_foot_where_it_is():
     assert 0.4 * c.config.step_length < x_caught < c.config.step_length
     assert c.p1[0, g.XR] == 0.0
     assert c.p1[0, g.XL] == pytest.approx(-x_caught, abs=1e-9)
+
+
+def test_a_sensed_sequencer_must_define_touched():
+    class Blind(g.Sequencer):
+        sensed = True
+
+        def gate(self, v_adc, t):
+            return np.ones(self.nsim, bool)
+
+    with pytest.raises(TypeError, match="touched"):
+        Blind(nsim=1, config=controllers.Table2Config())
