@@ -162,21 +162,12 @@ def _write_all(writers, cmd: str) -> int | None:
 
 
 def sensor_params(spec: str | None):
-    """A preset name or a .toml file (khr3hv.fit.load_sensor_toml)."""
-    from khr3hv.sensor import PRESETS, SensorParams, preset
+    """--sensor: a preset name or a sensor .toml file (khr3hv.config's
+    resolver, as a scenario's [sensor] preset); None: the default preset."""
+    from khr3hv.config import sensor_params as resolve
+    from khr3hv.sensor import DEFAULT_PRESET
 
-    if spec is None:
-        return SensorParams()
-    if spec.endswith(".toml"):
-        from khr3hv.fit import load_sensor_toml
-
-        return load_sensor_toml(spec)
-    if spec not in PRESETS:
-        raise ValueError(
-            f"--sensor = {spec!r} is unknown{did_you_mean(spec, PRESETS)}: must be "
-            f"one of {sorted(PRESETS)} or a sensor .toml file"
-        )
-    return preset(spec)
+    return resolve(DEFAULT_PRESET if spec is None else spec, "--sensor")
 
 
 def _rerun_sink(target: str):

@@ -23,14 +23,24 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+import dm_env
 import mujoco
 import numpy as np
+from dm_env import specs
 
-from khr3hv import controllers, episode, robot, scene, terrains
+from khr3hv import config, controllers, episode, robot, scene, terrains
+from khr3hv.config import EpisodeFields
 from khr3hv.mcu import MCU, ADCConfig
-from khr3hv.sensor import DEFAULT_PRESET, PRESETS
+from khr3hv.sensor import DEFAULT_PRESET
 
-ENV_NAMES = ("walk",)
+# dm_control probes for an OpenGL backend at import; without a display GLFW
+# warns, which is harmless until something renders.
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message=".*DISPLAY environment variable")
+    from dm_control import mujoco as dm_mujoco
+    from dm_control.mujoco import wrapper
+    from dm_control.rl import control
+
 ACTION_SPACES = ("servo", "primitive")
 OBSERVATIONS = ("foot_adc", "foot_volts", "joint_pos", "joint_vel", "ctrl")
 
@@ -63,13 +73,14 @@ def _bad(name: str, value: Any, allowed: str) -> EnvConfigError:
 
 
 @dataclass(kw_only=True, frozen=True)
-class WalkConfig:
-    """The `walk` task. Scenario fields mean what they mean in
-    khr3hv.episode.EpisodeConfig (time_limit is its duration):
+class WalkConfig(EpisodeFields):
+    """The `walk` task. Its scenario fields are khr3hv.config's (the run
+    fields of EpisodeFields: duration [s], perturb_xy [m], perturb_yaw [rad],
+    vary_terrain_seed; checked as a scenario's are) and
 
-    terrain: preset name, .toml path or Terrain; sensor preset; pads;
-      adc (ADCConfig or a dict of its fields; its period is the control
-      period); vary_terrain_seed; perturb_xy [m], perturb_yaw [rad].
+    terrain: preset name, .toml path or Terrain; sensor: preset name or
+      sensor .toml file; pads; adc (ADCConfig or a dict of its fields; its
+      period is the control period).
     action_space: "servo" (17 targets [rad]) or "primitive" (5 posture
       parameters of the Table II primitive, PRIMITIVE_NAMES).
     Reward per control tick: progress_weight * torso dx [m]
@@ -81,10 +92,6 @@ class WalkConfig:
     sensor: str = DEFAULT_PRESET
     pads: str = "single"
     adc: ADCConfig = field(default_factory=ADCConfig)
-    time_limit: float = 10.0
-    vary_terrain_seed: bool = True
-    perturb_xy: float = 0.002
-    perturb_yaw: float = 0.02
     action_space: str = "servo"
     progress_weight: float = 100.0
     energy_weight: float = 0.1
@@ -93,38 +100,43 @@ class WalkConfig:
 
     def __post_init__(self) -> None:
         try:
-            object.__setattr__(self, "terrain", terrains.get(self.terrain))
-        except (ValueError, TypeError, OSError) as e:
-            raise EnvConfigError(f"terrain = {self.terrain!r}: {e}") from None
-        if self.sensor not in PRESETS:
-            raise _bad("sensor", self.sensor, f"one of {sorted(PRESETS)}")
-        if self.pads not in robot.PAD_LAYOUTS:
-            raise _bad("pads", self.pads, f"one of {robot.PAD_LAYOUTS}")
-        if isinstance(self.adc, dict):
-            try:
-                object.__setattr__(self, "adc", ADCConfig(**self.adc))
-            except (TypeError, ValueError) as e:
-                raise EnvConfigError(f"adc: {e}") from None
-        if not isinstance(self.adc, ADCConfig):
+            super().__post_init__()
+        except ValueError as e:
+            raise EnvConfigError(str(e).removeprefix("WalkConfig.")) from None
+        # the scenario's sections, read by the scenario loader
+        if isinstance(self.adc, ADCConfig):
+            object.__setattr__(self, "adc", dataclasses.asdict(self.adc))
+        if not isinstance(self.adc, dict):
             raise _bad("adc", self.adc, "an ADCConfig or a dict of its fields")
+        tables = {
+            "sensor": {"preset": self.sensor, "pads": self.pads},
+            "adc": self.adc,
+            "run": {"duration": self.duration},
+        }
+        if not isinstance(self.terrain, terrains.Terrain):
+            tables["terrain"] = self.terrain
+        try:
+            sc = config.load(tables, labels=_LABELS)
+        except config.ConfigError as e:
+            raise EnvConfigError(str(e)) from None
+        object.__setattr__(self, "adc", sc.adc)
+        if not isinstance(self.terrain, terrains.Terrain):
+            object.__setattr__(self, "terrain", sc.terrain.ground)
+        object.__setattr__(self, "_sensor_params", sc.sensor.params)
         if self.action_space not in ACTION_SPACES:
             raise _bad("action_space", self.action_space, f"one of {ACTION_SPACES}")
-        ranges = {
-            "time_limit": (self.adc.period, 3600.0),
-            "perturb_xy": (0.0, 0.05),
-            "perturb_yaw": (0.0, math.pi),
-            "progress_weight": (0.0, math.inf),
-            "energy_weight": (0.0, math.inf),
-            "fall_penalty": (0.0, math.inf),
-        }
-        for name, (lo, hi) in ranges.items():
+        for name in ("progress_weight", "energy_weight", "fall_penalty"):
             v = getattr(self, name)
             ok = isinstance(v, int | float) and not isinstance(v, bool)
-            if not (ok and math.isfinite(v) and lo <= v <= hi):
-                raise _bad(name, v, f"a finite number in [{lo}, {hi}]")
-        for name in ("vary_terrain_seed", "terminate_on_fall"):
-            if not isinstance(getattr(self, name), bool):
-                raise _bad(name, getattr(self, name), "True or False")
+            if not (ok and math.isfinite(v) and v >= 0):
+                raise _bad(name, v, "a finite number >= 0")
+        if not isinstance(self.terminate_on_fall, bool):
+            raise _bad("terminate_on_fall", self.terminate_on_fall, "True or False")
+
+    @property
+    def sensor_params(self):
+        """The resolved sensor.SensorParams."""
+        return self._sensor_params
 
     def episode_config(self, controller: str = "table2", **changes):
         """The khr3hv.episode.EpisodeConfig of the same scenario."""
@@ -132,25 +144,21 @@ class WalkConfig:
             terrain=self.terrain,
             controller=controller,
             adc=self.adc,
-            duration=self.time_limit,
-            sensor=self.sensor,
+            sensor=self.sensor_params,
             pads=self.pads,
-            vary_terrain_seed=self.vary_terrain_seed,
-            perturb_xy=self.perturb_xy,
-            perturb_yaw=self.perturb_yaw,
+            **config.episode_fields(self),
             **changes,
         )
 
 
-def _import_dm_control():
-    # dm_control probes for an OpenGL backend at import; without a display
-    # GLFW warns, which is harmless until something renders.
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*DISPLAY environment variable")
-        from dm_control import mujoco as dm_mujoco
-        from dm_control.mujoco import wrapper
-        from dm_control.rl import control
-    return dm_mujoco, wrapper, control
+# errors name the override, not the scenario table it is checked in
+_LABELS = {
+    "sensor.preset": "sensor",
+    "sensor.pads": "pads",
+    "run.duration": "duration",
+    "terrain": "terrain",
+    **{f"adc.{f.name}": f"adc.{f.name}" for f in dataclasses.fields(ADCConfig)},
+}
 
 
 def _episode_terrain(config: WalkConfig, seed: int):
@@ -159,291 +167,287 @@ def _episode_terrain(config: WalkConfig, seed: int):
 
 
 def _build(config: WalkConfig, terrain) -> mujoco.MjModel:
-    return scene.build_model(terrain=terrain, sensor=config.sensor, pads=config.pads)
+    return scene.build_model(
+        terrain=terrain, sensor=config.sensor_params, pads=config.pads
+    )
 
 
-def _walk_task_class():
-    _, _, control = _import_dm_control()
-    from dm_env import specs
+class WalkPhysics(dm_mujoco.Physics):
+    """The scene's physics, stepped as khr3hv.episode.run steps its batch:
+    plain mj_step substeps, the actuators' work |force * velocity| dt summed
+    over them, and no further step once MuJoCo warns of an unstable state
+    (`diverged`). A reset forwards with actuation, as run's initial state
+    does (dm_control's default disables it)."""
 
-    class WalkTask(control.Task):
-        """Observations, actions, reward and termination of `walk`; the
-        episode's initial state, MCU and fall bookkeeping."""
+    work = 0.0
+    diverged = False
 
-        def __init__(self, config: WalkConfig, model: mujoco.MjModel):
-            self.config = config
-            self.nstep = round(config.adc.period / model.opt.timestep)
-            self.period = self.nstep * model.opt.timestep
-            self.mcu = MCU(config.adc, nsim=1, nchannel=2, seed=0)
-            self._index(model)
+    def after_reset(self) -> None:
+        mujoco.mj_forward(self.model.ptr, self.data.ptr)
 
-        def _index(self, model):
-            self.torso = model.body(robot.TORSO_BODY).id
-            self.root = int(model.joint(robot.ROOT_JOINT).qposadr[0])
-            jnt = model.actuator_trnid[:, 0]
-            self.qadr = model.jnt_qposadr[jnt].copy()
-            self.vadr = model.jnt_dofadr[jnt].copy()
-            self.ctrl_lo = model.actuator_ctrlrange[:, 0].copy()
-            self.ctrl_hi = model.actuator_ctrlrange[:, 1].copy()
-            self.sadr = episode.sensor_slices(model, self.config.pads)
-            self.key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
+    def step(self, nstep: int = 1) -> None:
+        m, d = self.model.ptr, self.data.ptr
+        dt = m.opt.timestep
+        self.work = 0.0
+        for _ in range(nstep):
+            if self.diverged:
+                return
+            mujoco.mj_step(m, d)
+            if any(d.warning[w].number > 0 for w in episode.UNSTABLE_WARNINGS):
+                self.diverged = True
+                return
+            self.work += dt * float(
+                np.abs(d.actuator_force * d.actuator_velocity).sum()
+            )
 
-        # -- episode ---------------------------------------------------------
 
-        def begin(self, physics, seed: int) -> None:
-            """Initial state as khr3hv.episode.run's: keyframe `stable`, the
-            seed's torso offset and heading, mj_forward with actuation."""
-            m, d = physics.model.ptr, physics.data.ptr
-            c = self.config
-            mujoco.mj_resetDataKeyframe(m, d, self.key)
-            episode.perturb_root(d.qpos, self.root, seed, c)
-            mujoco.mj_forward(m, d)
-            self.mcu.seeds = [int(seed)]
-            self.mcu.reset()
-            self.fell = False
-            self.diverged = False
-            self.energy = 0.0
-            self.x = float(d.xpos[self.torso, 0])
-            self.x_start = self.x
-            self.x_prev = self.x
-            self._sample(d)
+class Walk(control.Task):
+    """`walk`: observations, actions, reward and termination; the episode's
+    initial state (keyframe `stable` and the episode seed's perturbation, its
+    terrain when vary_terrain_seed), MCU and fall bookkeeping. Episode i uses
+    seed `seed` + i; `next_seed` sets the next one."""
 
-        def _sample(self, d) -> None:
-            _, v = episode.foot_readings(d.sensordata, self.sadr)
-            counts, volts = self.mcu.read(v[None])
-            self.adc_counts, self.adc_volts = counts[0], volts[0]
+    def __init__(self, config: WalkConfig, seed: int = 0):
+        super().__init__()
+        self.config = config
+        self.next_seed = int(seed)
+        self.episode_seed: int | None = None
+        self.mcu = MCU(config.adc, nsim=1, nchannel=2, seed=0)
+        self.fell = False
+        self._terrain = None  # metadata of the terrain in the model
 
-        def substeps(self, physics) -> None:
-            """nstep mj_steps, adding the actuators' work |force * velocity| dt."""
-            m, d = physics.model.ptr, physics.data.ptr
-            dt = m.opt.timestep
-            for _ in range(self.nstep):
-                mujoco.mj_step(m, d)
-                if any(d.warning[w].number > 0 for w in episode.UNSTABLE_WARNINGS):
-                    self.diverged = True
-                    return
-                self.energy += dt * float(
-                    np.abs(d.actuator_force * d.actuator_velocity).sum()
-                )
+    def index(self, model: mujoco.MjModel, terrain) -> None:
+        """Addresses in a model built for this task (on `terrain`)."""
+        self._terrain = terrain.metadata()
+        self.torso = model.body(robot.TORSO_BODY).id
+        self.root = int(model.joint(robot.ROOT_JOINT).qposadr[0])
+        jnt = model.actuator_trnid[:, 0]
+        self.qadr = model.jnt_qposadr[jnt].copy()
+        self.vadr = model.jnt_dofadr[jnt].copy()
+        self.ctrl_lo = model.actuator_ctrlrange[:, 0].copy()
+        self.ctrl_hi = model.actuator_ctrlrange[:, 1].copy()
+        self.sadr = episode.sensor_slices(model, self.config.pads)
+        self.key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "stable")
 
-        def _is_fall(self, d) -> bool:
-            return bool(episode.is_fall(d.xpos[self.torso, 2], d.xmat[self.torso, 8]))
+    def _set_terrain(self, physics, terrain) -> None:
+        """The episode's terrain into the model in place: a seeded terrain
+        differs from the last only in model arrays of equal size (height
+        field data), which are copied over."""
+        if terrain.metadata() == self._terrain:
+            return
+        new = _build(self.config, terrain)
+        m = physics.model.ptr
+        diffs = terrains.differing_fields([m, new])
+        if diffs is None:
+            raise RuntimeError(
+                f"terrain {terrain.kind!r} with another seed changed the model's "
+                "sizes; the environment cannot swap it in place"
+            )
+        for name in diffs:
+            getattr(m, name)[...] = getattr(new, name)
+        self._terrain = terrain.metadata()
 
-        # -- control.Task ----------------------------------------------------
+    # -- control.Task --------------------------------------------------------
 
-        def initialize_episode(self, physics) -> None:
-            # reset() calls begin() directly: the default reset path would
-            # forward with actuation disabled, unlike episode.run.
-            raise RuntimeError("WalkEnv.reset() initialises episodes")
+    def initialize_episode(self, physics) -> None:
+        """Inside dm_control's reset context: after mj_resetData, before
+        WalkPhysics.after_reset's forward."""
+        s = self.next_seed
+        self.next_seed += 1
+        self.episode_seed = s
+        self._set_terrain(physics, _episode_terrain(self.config, s))
+        m, d = physics.model.ptr, physics.data.ptr
+        mujoco.mj_resetDataKeyframe(m, d, self.key)
+        episode.perturb_root(d.qpos, self.root, s, self.config)
+        physics.diverged = False
+        physics.work = 0.0
+        self.mcu.seeds = [s]
+        self.mcu.reset()
+        self.fell = self.fell_now = False
+        self.x = self.x_prev = None
+        self._sampled = False
 
-        def action_spec(self, physics):
-            if self.config.action_space == "primitive":
-                return specs.BoundedArray(
-                    (len(PRIMITIVE_NAMES),),
-                    np.float64,
-                    PRIMITIVE_MIN,
-                    PRIMITIVE_MAX,
-                    name=",".join(PRIMITIVE_NAMES),
-                )
+    def _sample(self, physics) -> None:
+        """One ADC sample per control tick (the first after the reset's
+        forward, then one after each step)."""
+        if self._sampled:
+            return
+        d = physics.data.ptr
+        _, v = episode.foot_readings(d.sensordata, self.sadr)
+        counts, volts = self.mcu.read(v[None])
+        self.adc_counts, self.adc_volts = counts[0], volts[0]
+        self.x = float(d.xpos[self.torso, 0])
+        self._sampled = True
+
+    def action_spec(self, physics):
+        if self.config.action_space == "primitive":
             return specs.BoundedArray(
-                (len(self.ctrl_lo),),
+                (len(PRIMITIVE_NAMES),),
                 np.float64,
-                self.ctrl_lo,
-                self.ctrl_hi,
-                name=",".join(robot.ACTUATOR_NAMES),
+                PRIMITIVE_MIN,
+                PRIMITIVE_MAX,
+                name=",".join(PRIMITIVE_NAMES),
             )
+        return specs.BoundedArray(
+            (len(self.ctrl_lo),),
+            np.float64,
+            self.ctrl_lo,
+            self.ctrl_hi,
+            name=",".join(robot.ACTUATOR_NAMES),
+        )
 
-        def to_ctrl(self, action) -> np.ndarray:
-            a = np.asarray(action, dtype=np.float64)
-            spec = self.action_spec(None)
-            if a.shape != spec.shape:
-                raise ValueError(f"action has shape {a.shape}; expected {spec.shape}")
-            if not np.isfinite(a).all():
-                raise ValueError("action holds NaN or inf")
-            if self.config.action_space == "primitive":
-                a = primitive_targets(np.clip(a, PRIMITIVE_MIN, PRIMITIVE_MAX))
-            # MuJoCo clamps ctrl to ctrlrange too: clipping changes nothing
-            return np.clip(a, self.ctrl_lo, self.ctrl_hi)
+    def to_ctrl(self, action) -> np.ndarray:
+        a = np.asarray(action, dtype=np.float64)
+        spec = self.action_spec(None)
+        if a.shape != spec.shape:
+            raise ValueError(f"action has shape {a.shape}; expected {spec.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("action holds NaN or inf")
+        if self.config.action_space == "primitive":
+            a = primitive_targets(np.clip(a, PRIMITIVE_MIN, PRIMITIVE_MAX))
+        # MuJoCo clamps ctrl to ctrlrange too: clipping changes nothing
+        return np.clip(a, self.ctrl_lo, self.ctrl_hi)
 
-        def before_step(self, action, physics) -> None:
-            physics.data.ptr.ctrl[:] = self.to_ctrl(action)
-            self.energy = 0.0
-            self.x_prev = self.x
+    def before_step(self, action, physics) -> None:
+        self._sample(physics)
+        physics.data.ptr.ctrl[:] = self.to_ctrl(action)
+        self.x_prev = self.x
 
-        def after_step(self, physics) -> None:
-            d = physics.data.ptr
-            self.x = float(d.xpos[self.torso, 0])
-            self._sample(d)
-            self.fell_now = not self.fell and self._is_fall(d)
-            self.fell |= self.fell_now
+    def after_step(self, physics) -> None:
+        self._sampled = False
+        self._sample(physics)
+        d = physics.data.ptr
+        fall = episode.is_fall(d.xpos[self.torso, 2], d.xmat[self.torso, 8])
+        self.fell_now = not self.fell and bool(fall)
+        self.fell |= self.fell_now
 
-        def get_reward(self, physics) -> float:
-            c = self.config
-            r = c.progress_weight * (self.x - self.x_prev)
-            r -= c.energy_weight * self.energy
-            if self.fell_now:
-                r -= c.fall_penalty
-            return float(r)
+    def get_reward(self, physics) -> float:
+        c = self.config
+        r = c.progress_weight * (self.x - self.x_prev)
+        r -= c.energy_weight * physics.work
+        if self.fell_now:
+            r -= c.fall_penalty
+        return float(r)
 
-        def get_termination(self, physics):
-            if self.diverged or (self.fell and self.config.terminate_on_fall):
-                return 0.0
-            return None
+    def get_termination(self, physics):
+        if physics.diverged or (self.fell and self.config.terminate_on_fall):
+            return 0.0
+        return None
 
-        def get_observation(self, physics):
-            d = physics.data.ptr
-            return collections.OrderedDict(
-                foot_adc=self.adc_counts.copy(),
-                foot_volts=self.adc_volts.copy(),
-                joint_pos=d.qpos[self.qadr].copy(),
-                joint_vel=d.qvel[self.vadr].copy(),
-                ctrl=d.ctrl.copy(),
-            )
+    def get_observation(self, physics):
+        self._sample(physics)
+        d = physics.data.ptr
+        return collections.OrderedDict(
+            foot_adc=self.adc_counts.copy(),
+            foot_volts=self.adc_volts.copy(),
+            joint_pos=d.qpos[self.qadr].copy(),
+            joint_vel=d.qvel[self.vadr].copy(),
+            ctrl=d.ctrl.copy(),
+        )
 
-        def observation_spec(self, physics):
-            adc = self.config.adc
-            n = len(self.qadr)
-            inf = np.full(n, np.inf)
-            return collections.OrderedDict(
-                foot_adc=specs.BoundedArray(
-                    (2,), np.int64, 0, adc.levels - 1, name="foot_adc"
-                ),
-                foot_volts=specs.BoundedArray(
-                    (2,), np.float64, 0.0, (adc.levels - 1) * adc.lsb, "foot_volts"
-                ),
-                joint_pos=specs.BoundedArray(
-                    (n,), np.float64, -math.pi, math.pi, name="joint_pos"
-                ),
-                joint_vel=specs.BoundedArray(
-                    (n,), np.float64, -inf, inf, name="joint_vel"
-                ),
-                ctrl=specs.BoundedArray(
-                    (n,), np.float64, self.ctrl_lo, self.ctrl_hi, name="ctrl"
-                ),
-            )
-
-    return WalkTask
-
-
-def _walk_env_class():
-    _, wrapper, control = _import_dm_control()
-    import dm_env
-
-    class WalkEnv(control.Environment):
-        """`walk` as a dm_env.Environment. Episode i after load(seed=s) uses
-        seed s + i; reset(seed=n) starts one with seed n (then n + 1, ...)."""
-
-        def __init__(self, config: WalkConfig, seed: int, physics, task):
-            self.config = config
-            self.seed = int(seed)
-            super().__init__(physics, task, n_sub_steps=task.nstep, legacy_step=False)
-            # a step count, not time / period (whose float quotient may round up)
-            self._step_limit = round(config.time_limit / task.period)
-            self._next_seed = self.seed
-            self.episode_seed: int | None = None
-            self._terrain_meta = None
-
-        @property
-        def control_period(self) -> float:
-            return self._task.period
-
-        @property
-        def step_limit(self) -> int:
-            return self._step_limit
-
-        @property
-        def fell(self) -> bool:
-            return bool(getattr(self._task, "fell", False))
-
-        @property
-        def diverged(self) -> bool:
-            return bool(getattr(self._task, "diverged", False))
-
-        @property
-        def torso_pos(self) -> np.ndarray:
-            return self._physics.data.ptr.xpos[self._task.torso].copy()
-
-        def reset(self, seed: int | None = None) -> dm_env.TimeStep:
-            if seed is not None:
-                if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
-                    raise _bad("seed", seed, "an integer")
-                self._next_seed = int(seed)
-            s = self._next_seed
-            self._next_seed += 1
-            t = _episode_terrain(self.config, s)
-            meta = t.metadata()
-            if meta != self._terrain_meta:
-                if self._terrain_meta is not None:
-                    self._physics._reload_from_model(
-                        wrapper.MjModel(_build(self.config, t))
-                    )
-                    self._task._index(self._physics.model.ptr)
-                self._terrain_meta = meta
-            self.episode_seed = s
-            self._reset_next_step = False
-            self._step_count = 0
-            self._task.begin(self._physics, s)
-            obs = self._task.get_observation(self._physics)
-            return dm_env.restart(obs)
-
-        def step(self, action) -> dm_env.TimeStep:
-            if self._reset_next_step:
-                return self.reset()
-            task, physics = self._task, self._physics
-            task.before_step(action, physics)
-            task.substeps(physics)
-            task.after_step(physics)
-            reward = task.get_reward(physics)
-            obs = task.get_observation(physics)
-            self._step_count += 1
-            discount = task.get_termination(physics)
-            if discount is None and self._step_count >= self._step_limit:
-                discount = 1.0
-            if discount is not None:
-                self._reset_next_step = True
-                return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, obs)
-            return dm_env.transition(reward, obs)
-
-    return WalkEnv
+    def observation_spec(self, physics):
+        adc = self.config.adc
+        n = len(self.qadr)
+        inf = np.full(n, np.inf)
+        return collections.OrderedDict(
+            foot_adc=specs.BoundedArray(
+                (2,), np.int64, 0, adc.levels - 1, name="foot_adc"
+            ),
+            foot_volts=specs.BoundedArray(
+                (2,), np.float64, 0.0, (adc.levels - 1) * adc.lsb, "foot_volts"
+            ),
+            joint_pos=specs.BoundedArray(
+                (n,), np.float64, -math.pi, math.pi, name="joint_pos"
+            ),
+            joint_vel=specs.BoundedArray((n,), np.float64, -inf, inf, name="joint_vel"),
+            ctrl=specs.BoundedArray(
+                (n,), np.float64, self.ctrl_lo, self.ctrl_hi, name="ctrl"
+            ),
+        )
 
 
-_FIELDS = tuple(f.name for f in dataclasses.fields(WalkConfig) if f.name != "terrain")
+class WalkEnv(control.Environment):
+    """`walk` as a dm_env.Environment: dm_control's Environment with the
+    episode's seed in reset(seed=n) (then n + 1, ...), and what a user of
+    the robot asks of it (control period, fell, torso position)."""
+
+    def __init__(self, physics: WalkPhysics, task: Walk):
+        period = task.config.adc.period
+        nstep = round(period / physics.model.opt.timestep)
+        self.step_limit = round(task.config.duration / period)
+        # half a tick short: dm_control divides time_limit by the tick, and a
+        # quotient a rounding above step_limit would run one tick more
+        super().__init__(
+            physics,
+            task,
+            time_limit=(self.step_limit - 0.5) * period,
+            n_sub_steps=nstep,
+            legacy_step=False,
+        )
+        self.control_period = nstep * physics.model.opt.timestep
+
+    @property
+    def config(self) -> WalkConfig:
+        return self.task.config
+
+    @property
+    def episode_seed(self) -> int | None:
+        return self.task.episode_seed
+
+    @property
+    def fell(self) -> bool:
+        return self.task.fell
+
+    @property
+    def diverged(self) -> bool:
+        return self.physics.diverged
+
+    @property
+    def torso_pos(self) -> np.ndarray:
+        return self.physics.data.ptr.xpos[self.task.torso].copy()
+
+    def reset(self, seed: int | None = None) -> dm_env.TimeStep:
+        if seed is not None:
+            if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
+                raise _bad("seed", seed, "an integer")
+            self.task.next_seed = int(seed)
+        return super().reset()
+
+
+def walk(config: WalkConfig, seed: int = 0) -> WalkEnv:
+    """The `walk` environment for a WalkConfig, first episode seeded by seed."""
+    terrain = _episode_terrain(config, seed)
+    model = _build(config, terrain)
+    physics = WalkPhysics.from_model(wrapper.MjModel(model))
+    task = Walk(config, seed)
+    task.index(physics.model.ptr, terrain)
+    return WalkEnv(physics, task)
+
+
+# the environments by name, as dm_control's suite registers its tasks
+ENVIRONMENTS: dict[str, tuple[type, Any]] = {"walk": (WalkConfig, walk)}
+ENV_NAMES = tuple(ENVIRONMENTS)
 
 
 def load(name: str = "walk", terrain: Any = "smooth-hard", seed: int = 0, **overrides):
     """A dm_env.Environment: `name` in ENV_NAMES on `terrain` (preset name,
-    .toml path or Terrain), first episode seeded by `seed`; overrides are
-    WalkConfig fields. Bad arguments raise EnvConfigError."""
-    if name not in ENV_NAMES:
+    .toml path or Terrain), first episode seeded by `seed`; overrides are the
+    environment's config fields (WalkConfig). Bad arguments raise
+    EnvConfigError."""
+    if name not in ENVIRONMENTS:
         raise EnvConfigError(
             f"environment {name!r} is unknown: must be one of {ENV_NAMES}"
         )
     if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
         raise _bad("seed", seed, "an integer")
-    unknown = sorted(set(overrides) - set(_FIELDS))
+    cls, make_env = ENVIRONMENTS[name]
+    allowed = [f.name for f in dataclasses.fields(cls) if f.name != "terrain"]
+    unknown = sorted(set(overrides) - set(allowed))
     if unknown:
         raise EnvConfigError(
-            f"unknown override(s) {unknown}: allowed are {sorted(_FIELDS)}"
+            f"unknown override(s) {unknown}: allowed are {sorted(allowed)}"
         )
-    config = WalkConfig(terrain=terrain, **overrides)
-    return make(config, seed=int(seed))
-
-
-def make(config: WalkConfig, seed: int = 0):
-    """The `walk` environment for a WalkConfig."""
-    dm_mujoco, wrapper, _ = _import_dm_control()
-    model = _build(config, _episode_terrain(config, seed))
-    dt = model.opt.timestep
-    nstep = round(config.adc.period / dt)
-    if nstep < 1 or abs(nstep * dt - config.adc.period) > 1e-9:
-        raise _bad(
-            "adc.period", config.adc.period, f"a multiple of the timestep {dt} s"
-        )
-    physics = dm_mujoco.Physics.from_model(wrapper.MjModel(model))
-    task = _walk_task_class()(config, model)
-    env = _walk_env_class()(config, seed, physics, task)
-    env._terrain_meta = _episode_terrain(config, seed).metadata()
-    return env
+    return make_env(cls(terrain=terrain, **overrides), seed=int(seed))
 
 
 class ControllerPolicy:
@@ -521,9 +525,12 @@ __all__ = [
     "ControllerPolicy",
     "EnvConfigError",
     "RandomPolicy",
+    "Walk",
     "WalkConfig",
+    "WalkEnv",
+    "WalkPhysics",
     "load",
-    "make",
     "primitive_targets",
     "run_episode",
+    "walk",
 ]

@@ -37,8 +37,8 @@ import mujoco.batch
 import numpy as np
 
 from khr3hv import controllers, robot, scene, terrains
+from khr3hv.config import EpisodeFields, RunConfig, check_ticks, limit
 from khr3hv.mcu import MCU, ADCConfig
-from khr3hv.scenario import check_run, check_ticks
 from khr3hv.sensor import DEFAULT_PRESET, NOUT, OUTPUTS
 
 FALL_HEIGHT_FRACTION = 0.6
@@ -49,31 +49,26 @@ MIN_LIFT = 0.005  # [m]
 _F, _V = OUTPUTS.index("f_press"), OUTPUTS.index("V_out")
 
 
-@dataclass(kw_only=True)
-class EpisodeConfig:
-    """One batch of episodes.
+@dataclass(kw_only=True, frozen=True)
+class EpisodeConfig(EpisodeFields):
+    """One batch of episodes: the run fields of khr3hv.config.EpisodeFields
+    (duration [s], perturb_xy [m], perturb_yaw [rad], vary_terrain_seed),
+    checked at construction, and
 
     terrain: a preset name, .toml path or Terrain, or one per episode.
     controller / controller_config: a registered controller and its config
       (None: defaults; a dict: fields).
     adc: the MCU's ADC (its period is the control period).
-    duration [s]; sensor preset; pads ("single" or "quad": summed per foot).
-    vary_terrain_seed: episode seed s also seeds generated terrain (rough
-      height fields) via terrains.replace(t, seed=s).
-    perturb_xy [m], perturb_yaw [rad]: initial torso offset and heading drawn
-      uniformly in +-these from the episode seed.
+    sensor: preset name or SensorParams; pads ("single" or "quad": summed
+      per foot).
     """
 
     terrain: Any = "smooth-hard"
     controller: str = "table2"
     controller_config: Any = None
     adc: ADCConfig = field(default_factory=ADCConfig)
-    duration: float = 10.0
-    sensor: str = DEFAULT_PRESET
+    sensor: Any = DEFAULT_PRESET
     pads: str = "single"
-    vary_terrain_seed: bool = True
-    perturb_xy: float = 0.002
-    perturb_yaw: float = 0.02
 
 
 @dataclass
@@ -199,12 +194,10 @@ UNSTABLE_WARNINGS = tuple(
 )
 
 
-def _check(config: EpisodeConfig, seeds: Sequence[int]) -> list[int]:
-    """The seeds as ints, after checking them and config's run fields with
-    the CLI's limits (khr3hv.scenario.RUN_FIELDS): ValueError naming them."""
-    for k in ("duration", "perturb_xy", "perturb_yaw", "vary_terrain_seed"):
-        check_run(k, getattr(config, k), "EpisodeConfig.")
-    return [check_run("seed", s, name=f"seeds[{i}]") for i, s in enumerate(seeds)]
+def _check(seeds: Sequence[int]) -> list[int]:
+    """The seeds as ints, checked as the run field `seed` is."""
+    seed = limit(RunConfig, "seed")
+    return [seed.check(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
 
 
 def run(
@@ -223,12 +216,11 @@ def run(
     `diverged`, is no longer stepped, and keeps its metrics up to then; one that
     warns otherwise (e.g. contact buffer full) is marked `warned`.
 
-    config's duration, perturb_xy, perturb_yaw, vary_terrain_seed and each
-    seed must be within the CLI's limits, and duration a whole number of
-    control periods (adc.period): else ValueError naming the field.
+    Each seed must be an integer >= 0 and duration a whole number of control
+    periods (adc.period): else ValueError naming the field.
     """
     config = config or EpisodeConfig()
-    seeds = _check(config, seeds)
+    seeds = _check(seeds)
     nsim = len(seeds)
     if nsim < 1:
         raise ValueError("seeds must hold at least one seed")
@@ -247,7 +239,7 @@ def run(
             f"timestep {dt!r} s"
         )
     period = nstep * dt
-    check_ticks(config.duration, period, "EpisodeConfig.")
+    check_ticks(config.duration, period, "EpisodeConfig.duration")
     nticks = round(config.duration / period)
 
     qpos, ctrl = batch.bind("qpos"), batch.bind("ctrl")

@@ -65,3 +65,12 @@ def read_toml(path: str | Path, label: str, kind: str, error: type) -> dict:
         ) from None
     except OSError as e:
         raise error(f"{label} {str(path)!r}: {e.strerror}") from None
+
+
+def preset_file(spec: str, base_dir: str | Path = "") -> Path | None:
+    """The file a preset spec names (a .toml path, relative to base_dir),
+    or None for a preset name."""
+    if not spec.endswith(".toml"):
+        return None
+    p = Path(spec)
+    return p if p.is_absolute() or not base_dir else Path(base_dir) / p

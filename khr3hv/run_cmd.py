@@ -20,6 +20,7 @@ from khr3hv.scenario import (
     execute,
     format_table,
     load_toml,
+    options,
     resolve,
 )
 
@@ -40,18 +41,10 @@ def target_dir(args, name: str) -> Path:
 def handle(args: argparse.Namespace) -> int:
     try:
         toml = load_toml(args.scenario) if args.scenario else None
-        sc = resolve(
-            toml,
-            terrain=args.terrain,
-            controller=args.controller,
-            duration=args.duration,
-            seed=args.seed,
-            # named as typed, so an error names the option the user gave
-            **{"v_ref" if args.v_ref_flag == "--v-ref" else "vref": args.vref},
-            sensor=args.sensor,
-            pads=args.pads,
-            name=args.name,
-        )
+        values = {k: getattr(args, k) for k in options()}
+        if args.v_ref_flag == "--vref":  # named as typed in an error
+            values["vref"] = values.pop("v_ref")
+        sc = resolve(toml, **values)
         if args.no_rerun and (args.spawn or args.connect):
             raise ScenarioError("--no-rerun conflicts with --spawn / --connect")
         if args.connect and not args.connect.startswith(URL_SCHEMES):
@@ -109,24 +102,16 @@ def _execute(args, sc: Scenario, out: Path, prog) -> int:
     return 0
 
 
-def _float(name):
+def _typed(kind: type, flag: str):
+    if kind is str:
+        return str
+    words = "an integer" if kind is int else "a number"
+
     def conv(s):
         try:
-            return float(s)
+            return kind(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: not a number") from None
-
-    return conv
-
-
-def _int(name):
-    def conv(s):
-        try:
-            return int(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} = {s!r}: not an integer"
-            ) from None
+            raise argparse.ArgumentTypeError(f"{flag} = {s!r}: not {words}") from None
 
     return conv
 
@@ -148,21 +133,23 @@ def register(sub) -> None:
         "summary.json, plots). Options override the scenario TOML.",
     )
     p.add_argument("scenario", nargs="?", help="scenario TOML file")
-    p.add_argument("--terrain", help="terrain preset name or terrain .toml file")
-    p.add_argument("--controller", help="controller name (table2, open-loop)")
-    p.add_argument("--duration", type=_float("--duration"), help="seconds (0, 3600]")
-    p.add_argument("--seed", type=_int("--seed"), help="episode seed (>= 0)")
-    p.add_argument(
-        "--v-ref",
-        "--vref",  # the old spelling
-        dest="vref",
-        type=_float("--v-ref"),
-        action=_Spelled,
-        help="table2 threshold V_REF [V] (also --vref)",
-    )
-    p.add_argument("--sensor", help="sensor preset")
-    p.add_argument("--pads", help="foot pads: single or quad")
-    p.add_argument("--name", help="run name (default <terrain>-<controller>-s<seed>)")
+    # one option per scenario field it sets (khr3hv.scenario.options)
+    for key, o in options().items():
+        if o.kind is bool:
+            p.add_argument(
+                o.flag, dest=key, action=argparse.BooleanOptionalAction, help=o.help
+            )
+        elif key == "v_ref":
+            p.add_argument(
+                o.flag,
+                "--vref",  # the old spelling
+                dest=key,
+                type=_typed(float, o.flag),
+                action=_Spelled,
+                help=f"{o.help} (also --vref)",
+            )
+        else:
+            p.add_argument(o.flag, dest=key, type=_typed(o.kind, o.flag), help=o.help)
     p.add_argument("--out", help="output directory (default runs/<name>)")
     p.add_argument(
         "--force",

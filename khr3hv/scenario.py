@@ -1,6 +1,7 @@
-"""Scenarios: resolve one (defaults, a TOML file, options), check its run
-fields, and execute it into a run directory (Rerun recording, summary.json,
-plots). The `khr3hv run` command line is khr3hv.run_cmd.
+"""Scenarios: resolve one (defaults, a TOML file, options) into a checked
+khr3hv.config.ScenarioConfig, and execute it into a run directory (Rerun
+recording, summary.json, plots). The `khr3hv run` command line is
+khr3hv.run_cmd; its scenario options are options() here.
 
 A scenario is the default one (smooth-hard, table2, 10 s, seed 0), changed by
 a TOML file and then by command-line options (docs/cli.md has the schema):
@@ -8,7 +9,7 @@ a TOML file and then by command-line options (docs/cli.md has the schema):
     name = "my-run"                   # optional output name
     terrain = "smooth-soft"           # preset or .toml path, or a table:
     [terrain]  preset = "smooth-soft", stiffness = 8000   (or kind = ...)
-    [sensor]   preset = "a201-khr3hv", pads = "single"
+    [sensor]   preset = "a201-khr3hv", pads = "single", SensorParams fields
     [controller] name = "table2", v_ref = 0.75, ...       (config fields)
     [adc]      bits, full_scale, period, noise
     [run]      duration, seed, perturb_xy, perturb_yaw, vary_terrain_seed
@@ -21,7 +22,6 @@ import fcntl
 import glob
 import json
 import math
-import numbers
 import os
 import shutil
 import signal
@@ -33,105 +33,74 @@ import time
 from pathlib import Path
 from typing import Any
 
+from khr3hv import config
 from khr3hv.cli import did_you_mean
 
-# The [run] fields and their limits: (type, low, high, low included, unit).
-# The one definition: episode.run checks its config and seeds against it too.
-# perturb_yaw goes to pi, as khr3hv.sweep and khr3hv.envs allow.
-RUN_FIELDS: dict[str, tuple] = {
-    "duration": (float, 0.0, 3600.0, False, "s"),
-    "seed": (int, 0, None, True, ""),
-    "perturb_xy": (float, 0.0, 0.05, True, "m"),
-    "perturb_yaw": (float, 0.0, math.pi, True, "rad"),
-    "vary_terrain_seed": (bool, None, None, None, ""),
-}
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
-SECTIONS = ("name", "terrain", "sensor", "controller", "adc", "run")
-PADS = ("single", "quad")
-DEFAULTS = {
-    "terrain": "smooth-hard",
-    "controller": "table2",
-    "duration": 10.0,
-    "seed": 0,
-}
+SECTIONS = ("name", *config.SECTIONS)
+
+# A scenario error is a configuration error: one kind, one message style.
+ScenarioError = config.ConfigError
 
 
-class ScenarioError(ValueError):
-    """A bad option or scenario field; the message names it."""
+@dataclasses.dataclass(frozen=True)
+class Option:
+    """A command-line option of `run` that sets a scenario field."""
+
+    flag: str  # "--duration"
+    path: str  # "run.duration"; a section name sets the whole section
+    help: str
+    kind: type = str  # str, float, int or bool
+
+
+def options() -> dict[str, Option]:
+    """The scenario options of `khr3hv run`, by keyword: the run fields'
+    come from config.RunConfig (one flag per field), the others name the
+    field of a section they set."""
+    out = {
+        "terrain": Option("--terrain", "terrain", "terrain preset name or .toml file"),
+        "controller": Option(
+            "--controller", "controller.name", "controller name (table2, open-loop)"
+        ),
+        "v_ref": Option(
+            "--v-ref", "controller.v_ref", "table2 threshold V_REF [V]", float
+        ),
+        "sensor": Option("--sensor", "sensor.preset", "sensor preset or .toml file"),
+        "pads": Option("--pads", "sensor.pads", "foot pads: single or quad"),
+        "name": Option(
+            "--name", "name", "run name (default <terrain>-<controller>-s<seed>)"
+        ),
+    }
+    for f in dataclasses.fields(config.RunConfig):
+        lim = f.metadata["limit"]
+        out[f.name] = Option(
+            "--" + f.name.replace("_", "-"),
+            f"run.{f.name}",
+            f"{lim.help} ({lim.words().removeprefix('in ')})",
+            lim.kind,
+        )
+    return out
 
 
 @dataclasses.dataclass
 class Scenario:
-    """A resolved scenario: episode config, seed, name and its description."""
+    """A resolved scenario: its configuration and the episode config that
+    runs it."""
 
+    spec: config.ScenarioConfig
     config: Any  # episode.EpisodeConfig
-    seed: int
-    name: str
-    resolved: dict
 
+    @property
+    def seed(self) -> int:
+        return self.spec.run.seed
 
-def allowed(key: str) -> str:
-    """RUN_FIELDS[key] in words, e.g. "in (0, 3600] s"."""
-    kind, lo, hi, closed, unit = RUN_FIELDS[key]
-    if kind is bool:
-        return "true or false"
-    if kind is int:
-        return f"an integer >= {lo}"
-    top = "pi" if hi == math.pi else f"{hi:g}"
-    return f"in {'[' if closed else '('}{lo:g}, {top}] {unit}"
+    @property
+    def name(self) -> str:
+        return self.spec.name
 
-
-def check_run(key: str, value: Any, where: str = "", name: str | None = None):
-    """value as run field `key` (an int, float or bool), or a ScenarioError
-    naming it (`where` + name, default the key) and its allowed values."""
-    kind, lo, hi, closed, _ = RUN_FIELDS[key]
-    bad = ScenarioError(f"{where}{name or key} = {value!r}: must be {allowed(key)}")
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise bad
-        return value
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise bad
-    out = ScenarioError(
-        f"{where}{name or key} = {value!r} is out of range: must be {allowed(key)}"
-    )
-    if kind is int:
-        if not isinstance(value, numbers.Integral):
-            raise bad
-        if value < lo:
-            raise out
-        return int(value)
-    v = float(value)
-    if not (math.isfinite(v) and (lo <= v if closed else lo < v) and v <= hi):
-        raise out
-    return v
-
-
-def check_ticks(duration: float, period: float, where: str = "") -> None:
-    """An episode steps whole control periods: any other duration would be
-    simulated rounded, so it is an error."""
-    n = round(duration / period)
-    if n < 1 or abs(n * period - duration) > 1e-9:
-        raise ScenarioError(
-            f"{where}duration = {duration!r}: must be a whole number of control "
-            f"periods (adc period {period:g} s), e.g. {max(n, 1) * period:g}"
-        )
-
-
-def _table(d: Any, section: str, where: str) -> dict:
-    if not isinstance(d, dict):
-        raise ScenarioError(f"{where}[{section}] must be a table, got {d!r}")
-    return dict(d)
-
-
-def _unknown(d: dict, allowed, section: str, where: str) -> None:
-    extra = sorted(set(d) - set(allowed))
-    if extra:
-        raise ScenarioError(
-            f"{where}[{section}] unknown field {extra[0]!r}"
-            f"{did_you_mean(extra[0], allowed)}; allowed: "
-            f"{', '.join(sorted(allowed))}"
-        )
+    @property
+    def resolved(self) -> dict:
+        return self.spec.describe()
 
 
 # top-level keys of a sweep spec (khr3hv.sweep.TOP_KEYS) that a scenario lacks
@@ -161,220 +130,26 @@ def load_toml(path: str | Path) -> dict:
     return d
 
 
-def _terrain(spec: Any, base_dir: str, where: str):
-    """(label, Terrain) from a preset name, a .toml path or a table."""
-    from khr3hv import terrains
-
-    try:
-        if isinstance(spec, str):
-            if spec.endswith(".toml"):
-                p = Path(spec)
-                if not p.is_absolute() and base_dir and not p.exists():
-                    p = Path(base_dir) / p
-                if not p.is_file():
-                    raise ScenarioError(f"{where}terrain file {spec!r} does not exist")
-                return p.stem, terrains.load_toml(p)
-            if spec not in terrains.PRESETS:
-                raise ScenarioError(
-                    f"{where}terrain = {spec!r} is unknown"
-                    f"{did_you_mean(spec, terrains.names())}: must be a .toml file "
-                    f"or one of {terrains.names()}"
-                )
-            return spec, terrains.preset(spec)
-        d = _table(spec, "terrain", where)
-        if "preset" in d:
-            name = d.pop("preset")
-            if not isinstance(name, str):
-                raise ScenarioError(
-                    f"{where}[terrain] preset = {name!r}: must be a preset name "
-                    f"or a .toml path, one of {terrains.names()}"
-                )
-            base = _terrain(name, base_dir, where)[1]
-            if "kind" in d and d.pop("kind") != base.kind:
-                raise ScenarioError(
-                    f"{where}[terrain] kind must match preset kind {base.kind!r}"
-                )
-            fields = {**base.metadata(), **d}
-            fields.pop("effective_plate_mass", None)
-            label = name if not d else f"{name}-custom"
-            return label, terrains.from_dict(fields, where=f"{where}[terrain]")
-        t = terrains.from_dict(d, where=f"{where}[terrain]", base_dir=base_dir)
-        return t.kind, t
-    except ScenarioError:
-        raise
-    except (ValueError, TypeError, KeyError) as e:
-        raise ScenarioError(f"{where}terrain: {e}") from None
-
-
-def _dataclass(cls, fields: dict, section: str, where: str):
-    from khr3hv.fields import check_numbers
-
-    allowed = [f.name for f in dataclasses.fields(cls)]
-    _unknown(fields, allowed, section, where)
-    try:
-        check_numbers(cls, fields, f"{where}[{section}] ")
-    except ValueError as e:
-        raise ScenarioError(str(e)) from None
-    try:
-        return cls(**fields)
-    except (ValueError, TypeError) as e:
-        raise ScenarioError(f"{where}[{section}] {e}") from None
-
-
-def resolve(toml: dict | None = None, **options: Any) -> Scenario:
-    """A Scenario from TOML tables (load_toml) and options that override them:
-    terrain, controller, duration, seed, v_ref (or its old name vref), sensor,
-    pads, name (None: unset)."""
-    from khr3hv import controllers, episode, sensor, terrains
-    from khr3hv.mcu import ADCConfig
-
+def resolve(toml: dict | None = None, **values: Any) -> Scenario:
+    """A Scenario from TOML tables (load_toml) and options that override them,
+    by options() keyword (terrain, controller, v_ref, duration, seed, ...;
+    vref is v_ref's old spelling --vref). None leaves a field unset."""
     toml = dict(toml or {})
     where = f"{toml.pop('_file')}: " if "_file" in toml else ""
     base_dir = toml.pop("_dir", "")
-    opts = {k: v for k, v in options.items() if v is not None}
-
-    # terrain
-    if "terrain" in opts:
-        label, terrain = _terrain(opts["terrain"], "", "--")
-    else:
-        label, terrain = _terrain(
-            toml.get("terrain", DEFAULTS["terrain"]), base_dir, where
-        )
-
-    # sensor
-    sd = _table(toml.get("sensor", {}), "sensor", where)
-    _unknown(sd, ("preset", "pads"), "sensor", where)
-    s_preset = opts.get("sensor", sd.get("preset", sensor.DEFAULT_PRESET))
-    src = "--sensor" if "sensor" in opts else f"{where}[sensor] preset"
-    if not isinstance(s_preset, str):
-        raise ScenarioError(
-            f"{src} = {s_preset!r}: must be a preset name or a sensor .toml file, "
-            f"one of {sorted(sensor.PRESETS)}"
-        )
-    if s_preset.endswith(".toml"):
-        # a fitted preset (khr3hv fit --out), relative to the scenario file
-        from khr3hv.fit import load_sensor_toml
-
-        path = Path(s_preset)
-        if "sensor" not in opts and not path.is_absolute():
-            path = Path(base_dir) / path
-        try:
-            s_params = load_sensor_toml(path)
-        except OSError as e:
-            raise ScenarioError(f"{src} = {s_preset!r}: {e.strerror}") from None
-        except ValueError as e:
-            raise ScenarioError(f"{src}: {e}") from None
-    elif s_preset in sensor.PRESETS:
-        s_params = sensor.preset(s_preset)
-    else:
-        raise ScenarioError(
-            f"{src} = {s_preset!r} is unknown{did_you_mean(s_preset, sensor.PRESETS)}"
-            f": must be one of {sorted(sensor.PRESETS)} or a sensor .toml file"
-        )
-    pads = opts.get("pads", sd.get("pads", "single"))
-    if pads not in PADS:
-        src = "--pads" if "pads" in opts else f"{where}[sensor] pads"
-        raise ScenarioError(
-            f"{src} = {pads!r}{did_you_mean(pads, PADS)}: must be 'single' or 'quad'"
-        )
-
-    # controller
-    cd = _table(toml.get("controller", {}), "controller", where)
-    cname = opts.get("controller", cd.pop("name", DEFAULTS["controller"]))
-    cd.pop("name", None)
-    if cname not in controllers.names():
-        src = "--controller" if "controller" in opts else f"{where}[controller] name"
-        raise ScenarioError(
-            f"{src} = {cname!r} is unknown{did_you_mean(cname, controllers.names())}"
-            f": must be one of {controllers.names()}"
-        )
-    cls = controllers.config_class(cname)
-    # v_ref is --v-ref; vref, the old spelling --vref, still works
-    for key, flag in (("vref", "--vref"), ("v_ref", "--v-ref")):
-        if key not in opts:
+    opts = options()
+    overrides, labels = {}, {}
+    for key, v in values.items():
+        if v is None:
             continue
-        if "v_ref" not in {f.name for f in dataclasses.fields(cls)}:
-            raise ScenarioError(f"{flag}: controller {cname!r} has no v_ref threshold")
-        v = opts[key]
-        if not (math.isfinite(v) and 0 < v < 5):
-            raise ScenarioError(f"{flag} = {v!r}: must be in (0, 5) V")
-        cd["v_ref"] = float(v)
-    ccfg = _dataclass(cls, cd, "controller", where)
-
-    # adc
-    ad = _table(toml.get("adc", {}), "adc", where)
-    adc = _dataclass(ADCConfig, ad, "adc", where)
-    dt = terrains.DESIGN_TIMESTEP  # the model's physics step
-    if abs(round(adc.period / dt) * dt - adc.period) > 1e-9:
-        raise ScenarioError(
-            f"{where}[adc] period = {adc.period!r}: must be a multiple of the "
-            f"{dt:g} s physics timestep"
-        )
-
-    # run
-    rd = _table(toml.get("run", {}), "run", where)
-    _unknown(rd, RUN_FIELDS, "run", where)
-    run = {"duration": DEFAULTS["duration"], "seed": DEFAULTS["seed"]}
-    for k, v in rd.items():
-        run[k] = check_run(k, v, f"{where}[run] ")
-    for k in ("duration", "seed"):
-        if k in opts:
-            run[k] = check_run(k, opts[k], "--")
-    check_ticks(
-        run["duration"], adc.period, "--" if "duration" in opts else f"{where}[run] "
-    )
-    seed = run.pop("seed")
-
-    try:
-        cfg = episode.EpisodeConfig(
-            terrain=terrain,
-            controller=cname,
-            controller_config=ccfg,
-            adc=adc,
-            sensor=s_params,
-            pads=pads,
-            **run,
-        )
-    except (TypeError, ValueError) as e:
-        raise ScenarioError(str(e)) from None
-    name = opts.get("name", toml.get("name"))
-    if name is not None:
-        check_name(name, "--name" if "name" in opts else f"{where}name")
-    name = name or f"{label}-{cname}-s{seed}"
-    resolved = {
-        "name": name,
-        "terrain": {"label": label, **_terrain_meta(cfg, terrain, seed)},
-        "sensor": {
-            "preset": str(s_preset),
-            "pads": pads,
-            "params": dataclasses.asdict(s_params),
-        },
-        "controller": {"name": cname, **dataclasses.asdict(ccfg)},
-        "adc": dataclasses.asdict(adc),
-        "run": {
-            "duration": cfg.duration,
-            "seed": seed,
-            "perturb_xy": cfg.perturb_xy,
-            "perturb_yaw": cfg.perturb_yaw,
-            "vary_terrain_seed": cfg.vary_terrain_seed,
-        },
-    }
-    return Scenario(config=cfg, seed=seed, name=name, resolved=resolved)
-
-
-def check_name(name: Any, src: str) -> None:
-    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
-        raise ScenarioError(
-            f"{src} = {name!r}: must be a non-empty file name (no '/', "
-            "not starting with '.')"
-        )
-
-
-def _terrain_meta(cfg, terrain, seed: int) -> dict:
-    from khr3hv import terrains
-
-    t = terrains.replace(terrain, seed=seed) if cfg.vary_terrain_seed else terrain
-    return t.metadata()
+        flag = "--vref" if key == "vref" else None
+        key = "v_ref" if key == "vref" else key
+        if key not in opts:
+            raise TypeError(f"resolve() got an unknown option {key!r}")
+        overrides[opts[key].path] = v
+        labels[opts[key].path] = flag or opts[key].flag
+    spec = config.load(toml, overrides, labels=labels, where=where, base_dir=base_dir)
+    return Scenario(spec=spec, config=spec.episode_config())
 
 
 # -- outputs -------------------------------------------------------------------

@@ -29,8 +29,8 @@ def register(subparsers) -> None:
     )
     p.add_argument(
         "--duration",
-        "--time-limit",  # envs.load's name for it
-        dest="time_limit",
+        "--time-limit",  # the old spelling
+        dest="duration",
         type=float,
         default=10.0,
         help="episode length [s] (10; also --time-limit)",
@@ -76,7 +76,7 @@ def handler(args: argparse.Namespace) -> int:
         return 2
     try:
         env = envs.load(
-            args.env, terrain=args.terrain, seed=args.seed, time_limit=args.time_limit
+            args.env, terrain=args.terrain, seed=args.seed, duration=args.duration
         )
     except ValueError as e:
         return error("view", str(e))

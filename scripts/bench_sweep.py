@@ -19,11 +19,10 @@ from khr3hv import episode, sweep
 
 SPEC = """
 episodes_per_point = {per}
-seed = 0
 chunk_size = {n}
 [base]
-duration = {duration}
 terrain = "{terrain}"
+run.duration = {duration}
 [grid]
 terrain.stiffness = [5e3, 1e5]
 """

@@ -17,10 +17,10 @@ def main() -> None:
     ap.add_argument("--terrain", default="non-smooth-soft")
     ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--time-limit", type=float, default=10.0, help="[s]")
+    ap.add_argument("--duration", type=float, default=10.0, help="[s]")
     args = ap.parse_args()
     env = envs.load(
-        "walk", terrain=args.terrain, seed=args.seed, time_limit=args.time_limit
+        "walk", terrain=args.terrain, seed=args.seed, duration=args.duration
     )
     print(
         f"walk on {args.terrain}: control period {env.control_period * 1e3:.0f} ms, "

@@ -25,7 +25,16 @@ from ._core import (
     from_dict,
     replace,
 )
-from ._registry import PRESETS, get, load_toml, make_batch, names, preset
+from ._registry import (
+    PRESETS,
+    differing_fields,
+    from_table,
+    get,
+    load_toml,
+    make_batch,
+    names,
+    preset,
+)
 
 __all__ = [
     "CONTACT_SOLIMP",
@@ -42,7 +51,9 @@ __all__ = [
     "Slope",
     "Steps",
     "Terrain",
+    "differing_fields",
     "from_dict",
+    "from_table",
     "get",
     "load_toml",
     "make_batch",

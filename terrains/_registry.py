@@ -62,18 +62,42 @@ def load_toml(path: str | Path) -> Terrain:
         raise ValueError(f"{path.name}: malformed TOML: {e}") from None
     if "terrain" in d and isinstance(d["terrain"], dict) and len(d) == 1:
         d = d["terrain"]
-    where = path.name
-    if "preset" in d:
-        d = dict(d)
-        base = preset(d.pop("preset"))
-        if "kind" in d and d.pop("kind") != base.kind:
-            raise ValueError(f"{where}: kind must match preset kind {base.kind!r}")
-        fields = {**base.metadata(), **d}
-        fields.pop("effective_plate_mass", None)
-        if base.kind == "heightmap":
-            fields.setdefault("base_dir", str(path.parent))
-        return from_dict(fields, where=where)
-    return from_dict(d, where=where, base_dir=str(path.parent))
+    return from_table(d, where=path.name, base_dir=str(path.parent))
+
+
+def from_table(d: dict, *, where: str = "terrain", base_dir: str = "") -> Terrain:
+    """A terrain from a table: `kind` and the dataclass fields, or `preset`
+    (a name, or a .toml file relative to base_dir) and fields that override
+    the preset's. A single number for friction sets its sliding coefficient
+    and keeps the preset's torsional and rolling ones."""
+    d = dict(d)
+    if "preset" not in d:
+        return from_dict(d, where=where, base_dir=base_dir)
+    name = d.pop("preset")
+    if not isinstance(name, str):
+        raise ValueError(
+            f"{where}: preset = {name!r}: must be a preset name or a .toml file, "
+            f"one of {names()}"
+        )
+    from khr3hv.fields import preset_file
+
+    p = preset_file(name, base_dir)
+    if p is not None and not p.is_file():
+        raise ValueError(f"{where}: terrain file {name!r} does not exist")
+    base = preset(name) if p is None else load_toml(p)
+    if "kind" in d and d.pop("kind") != base.kind:
+        raise ValueError(f"{where}: kind must match preset kind {base.kind!r}")
+    if not d:
+        return base
+    if isinstance(d.get("friction"), int | float) and not isinstance(
+        d["friction"], bool
+    ):
+        d["friction"] = (float(d["friction"]), *base.friction[1:])
+    fields = {**base.metadata(), **d}
+    fields.pop("effective_plate_mass", None)
+    if base.kind == "heightmap":
+        fields.setdefault("base_dir", base_dir)
+    return from_dict(fields, where=where)
 
 
 def get(name_or_path: str | Path | Terrain) -> Terrain:
@@ -114,7 +138,7 @@ def make_batch(
         models.append(cache[key])
     base = models[0]
     batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
-    diffs = _differing_fields(models)
+    diffs = differing_fields(models)
     if diffs is not None and diffs <= mujoco.batch.MODEL_FIELDS:
         for name in sorted(diffs):
             arr = batch.expand(name)
@@ -125,7 +149,7 @@ def make_batch(
     return batch
 
 
-def _differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
+def differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
     """Model array fields that differ between models; None if sizes differ."""
     base = models[0]
     names = [
@@ -154,7 +178,9 @@ def _differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
 
 __all__ = [
     "PRESETS",
+    "differing_fields",
     "get",
+    "from_table",
     "load_toml",
     "make_batch",
     "names",

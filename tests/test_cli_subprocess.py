@@ -130,12 +130,12 @@ def test_one_spelling_per_option():
 
     p = build_parser()
     # --v-ref in run and analyze; run keeps --vref, its old spelling
-    assert p.parse_args(["run", "--v-ref", "0.7"]).vref == 0.7
-    assert p.parse_args(["run", "--vref", "0.7"]).vref == 0.7
+    assert p.parse_args(["run", "--v-ref", "0.7"]).v_ref == 0.7
+    assert p.parse_args(["run", "--vref", "0.7"]).v_ref == 0.7
     assert p.parse_args(["analyze", "x.csv", "--v-ref", "0.7"]).v_ref == 0.7
     # --duration in run, record and view; view keeps --time-limit
     for flag in ("--duration", "--time-limit"):
-        assert p.parse_args(["view", "--env", "walk", flag, "2"]).time_limit == 2.0
+        assert p.parse_args(["view", "--env", "walk", flag, "2"]).duration == 2.0
     assert p.parse_args(["sweep-plot", "d", "--force"]).force
 
 

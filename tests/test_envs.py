@@ -18,9 +18,7 @@ def _conformance(terrain, **overrides):
     class Conformance(test_utils.EnvironmentTestMixin, unittest.TestCase):
         def make_object_under_test(self):
             # 0.1 s episodes: the 25 random actions below reach LAST twice
-            return envs.load(
-                "walk", terrain=terrain, seed=1, time_limit=0.1, **overrides
-            )
+            return envs.load("walk", terrain=terrain, seed=1, duration=0.1, **overrides)
 
         def make_action_sequence(self):
             rng = np.random.default_rng(0)
@@ -44,7 +42,7 @@ del _t, _cls
 
 @pytest.fixture(scope="module")
 def env():
-    return envs.load("walk", terrain="non-smooth-soft", seed=5, time_limit=0.3)
+    return envs.load("walk", terrain="non-smooth-soft", seed=5, duration=0.3)
 
 
 def test_specs(env):
@@ -85,7 +83,7 @@ def test_specs(env):
 
 
 def test_primitive_action_space():
-    e = envs.load("walk", seed=0, time_limit=0.05, action_space="primitive")
+    e = envs.load("walk", seed=0, duration=0.05, action_space="primitive")
     a = e.action_spec()
     assert a.shape == (5,) and a.name == ",".join(envs.PRIMITIVE_NAMES)
     e.reset()
@@ -126,7 +124,7 @@ def test_seeded_resets_are_deterministic(env):
     # plain resets go on from the last seed
     env.reset()
     assert env.episode_seed == 13
-    fresh = envs.load("walk", terrain="non-smooth-soft", seed=5, time_limit=0.3)
+    fresh = envs.load("walk", terrain="non-smooth-soft", seed=5, duration=0.3)
     fresh.reset()
     fresh.reset()
     assert fresh.episode_seed == 6
@@ -149,8 +147,8 @@ def test_terrain_seed_follows_episode_seed(env):
     ("kw", "match"),
     [
         (dict(terrain="lava"), "terrain"),
-        (dict(time_limit=0.0), "time_limit"),
-        (dict(time_limit=float("nan")), "time_limit"),
+        (dict(duration=0.0), "duration"),
+        (dict(duration=float("nan")), "duration"),
         (dict(perturb_xy=1.0), "perturb_xy"),
         (dict(energy_weight=-1.0), "energy_weight"),
         (dict(action_space="torque"), "action_space"),
@@ -188,7 +186,7 @@ def test_replays_episode_run_trajectory():
         "walk",
         terrain="non-smooth-soft",
         seed=seed,
-        time_limit=1.5,
+        duration=1.5,
         adc=ADCConfig(noise=0.005),
         energy_weight=0.0,
         fall_penalty=0.0,
@@ -227,7 +225,7 @@ def test_replays_episode_run_trajectory():
 
 
 def test_fall_terminates_with_penalty():
-    e = envs.load("walk", seed=0, time_limit=3.0, fall_penalty=5.0, energy_weight=0.0)
+    e = envs.load("walk", seed=0, duration=3.0, fall_penalty=5.0, energy_weight=0.0)
     ts = e.reset()
     lo = e.action_spec().minimum.copy()
     # hips fully back and knees straight: the robot tips over
@@ -254,7 +252,7 @@ def test_example_script_runs():
 
     script = Path(__file__).parents[1] / "scripts" / "env_example.py"
     p = subprocess.run(
-        [sys.executable, str(script), "--episodes", "1", "--time-limit", "0.2"],
+        [sys.executable, str(script), "--episodes", "1", "--duration", "0.2"],
         capture_output=True,
         text=True,
         timeout=120,

@@ -103,17 +103,14 @@ def test_bad_period():
     ],
 )
 def test_bad_config_field_is_named(field, value):
-    from khr3hv.scenario import allowed
+    from khr3hv.config import EpisodeFields, limit
 
-    cfg = episode.EpisodeConfig(**{"duration": 0.05, field: value})
-    ticks = []
     with pytest.raises(ValueError) as e:
-        episode.run(cfg, on_tick=ticks.append)
+        episode.EpisodeConfig(**{"duration": 0.05, field: value})
     msg = str(e.value)
     assert msg.startswith(f"EpisodeConfig.{field} = {value!r}"), msg
-    # the CLI's own limits (khr3hv.scenario), not a copy
-    assert msg.endswith(f"must be {allowed(field)}"), msg
-    assert ticks == []  # nothing simulated
+    # the configuration's own limits (khr3hv.config), not a copy
+    assert msg.endswith(f"must be {limit(EpisodeFields, field).words()}"), msg
 
 
 @pytest.mark.parametrize("seed", [1.7, 2.0, -1, True, "1", None, np.float64(3)])

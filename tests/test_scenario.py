@@ -170,7 +170,7 @@ def test_parser():
         "smooth-soft",
         "open-loop",
     )
-    assert (a.duration, a.seed, a.vref, a.out) == (2.0, 3, 0.7, "o")
+    assert (a.duration, a.seed, a.v_ref, a.out) == (2.0, 3, 0.7, "o")
     assert a.no_rerun and a.force and a.connect.startswith("rerun+http")
     a = p.parse_args(["inspect", "r.rrd", "--plots", "d"])
     assert a.recording == "r.rrd" and a.plots == "d"

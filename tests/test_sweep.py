@@ -3,6 +3,7 @@ SIGKILL, diverged simulations isolated, Ray backend, summary and plots."""
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,11 +18,11 @@ from khr3hv import episode, sweep
 
 SPEC = """
 episodes_per_point = 2
-seed = 5
 chunk_size = 3
 [base]
-duration = 0.5
 terrain = "non-smooth-soft"
+run.duration = 0.5
+run.seed = 5
 [grid]
 terrain.stiffness = [5e3, 1e5]
 controller.v_ref = [0.7, 0.8]
@@ -129,21 +130,21 @@ def test_hash_ignores_formatting_not_values():
         ("[grid]\ncontroller.v_ref = [7.0]", "v_ref"),
         ("[grid]\nsensor.pi = [-1.0]", "pi"),
         ("[grid]\nadc.noise = [-1.0]", "noise"),
-        ("[grid]\nduration = [0.0]", "duration"),
-        ("[grid]\nduration = [0.015]", "whole number of control periods"),
-        ("[random]\nn = 2\nduration = {min = 0.5, max = 0.9}", "control periods"),
-        ("[base.controller]\nname = 'nope'", "controller.name"),
+        ("[grid]\nrun.duration = [0.0]", "run.duration"),
+        ("[grid]\nrun.duration = [0.015]", "whole number of control periods"),
+        ("[random]\nn = 2\nrun.duration = {min = 0.5, max = 0.9}", "control periods"),
+        ("[base.controller]\nname = 'nope'", "[base.controller] name"),
         ("[base.controller]\nv_rf = 0.7", "v_rf"),
         ("[random]\nn = 2\ncontroller.v_ref = {min = 0.9, max = 0.6}", "v_ref"),
         ("[random]\ncontroller.v_ref = {min = 0.6, max = 0.9}", "random.n"),
-        ("[base.terrain]\nfile = 'missing.toml'", "base.terrain.file"),
+        ("[base.terrain]\npreset = 'missing.toml'", "[base.terrain]"),
     ],
 )
 def test_bad_spec_names_field(change, field):
     text = "episodes_per_point = 1\n" + change
     if change.startswith("episodes_per_point"):
         text = change
-    with pytest.raises(sweep.SpecError, match=field.replace(".", r"\.")):
+    with pytest.raises(sweep.SpecError, match=re.escape(field)):
         plan(text)
 
 
@@ -159,10 +160,10 @@ def test_bad_spec_cli(tmp_path, capsys):
 
 def test_terrain_file_relative_to_spec(tmp_path):
     write(tmp_path, 'preset = "smooth-soft"\ndamping = 321.0\n', "ground.toml")
-    p = plan("[base.terrain]\nfile = 'ground.toml'\n", tmp_path)
+    p = plan("[base.terrain]\npreset = 'ground.toml'\n", tmp_path)
     assert p.episodes[0].config.terrain.damping == 321.0
     (tmp_path / "ground.toml").write_text('preset = "smooth-soft"\ndamping = 1.0\n')
-    assert plan("[base.terrain]\nfile = 'ground.toml'\n", tmp_path).sha256 != p.sha256
+    assert plan("[base.terrain]\npreset = 'ground.toml'\n", tmp_path).sha256 != p.sha256
 
 
 def test_batch_equals_single_runs():
@@ -171,7 +172,7 @@ def test_batch_equals_single_runs():
     p = plan(
         SPEC.replace("chunk_size = 3", "chunk_size = 5")
         .replace("episodes_per_point = 2", "episodes_per_point = 1")
-        .replace("[grid]", "[grid]\nseed = [5, 9]")
+        .replace("[grid]", "[grid]\nrun.seed = [5, 9]")
     )
     assert len({e.key for e in p.chunk(0)}) == 2
     cols = sweep.run_chunk(p.chunk(0), threads=2)
@@ -278,7 +279,9 @@ import sys, time
 from khr3hv import cli, sweep
 
 marker, argv = sys.argv[1], sys.argv[2:]
-real, calls = sweep.run_chunk, []
+from khr3hv.sweep import execute
+
+real, calls = execute.run_chunk, []
 
 def tick(t):
     if t.k == 2:
@@ -290,7 +293,7 @@ def run_chunk(episodes, threads=1, *, on_tick=None):
     calls.append(1)
     return real(episodes, threads, on_tick=tick if len(calls) == 2 else on_tick)
 
-sweep.run_chunk = run_chunk
+execute.run_chunk = run_chunk
 sys.exit(cli.main(argv))
 """
 
@@ -443,7 +446,7 @@ def test_lock_held_by_another_process(tmp_path, capsys):
 
 
 def test_stale_temp_files_removed_only_under_the_lock(tmp_path):
-    p = plan("[base]\nduration = 0.05\n")
+    p = plan("[base]\nrun.duration = 0.05\n")
     out = tmp_path / "out"
     with sweep.locked(out):
         sweep.prepare_dir(out, p, "")
@@ -553,11 +556,11 @@ def test_sweep_plot_refuses_what_is_not_a_finished_sweep(tmp_path, capsys):
     [
         ("episodes_per_pont = 2\n", "(did you mean 'episodes_per_point'?)"),
         ("[grid]\nterrain.stifness = [1e4]\n", "(did you mean 'terrain.stiffness'?)"),
-        ("[base]\nduraton = 1.0\n", "(did you mean 'duration'?)"),
+        ("[base.run]\nduraton = 1.0\n", "(did you mean 'duration'?)"),
         ("[base]\nterrain = 'smoth-soft'\n", "(did you mean 'smooth-soft'?)"),
         ("[base]\ncontroller = 'tabel2'\n", "(did you mean 'table2'?)"),
         ("[base.controller]\nv_rf = 0.7\n", "(did you mean 'v_ref'?)"),
-        ("[base]\npads = 'quadd'\n", "(did you mean 'quad'?)"),
+        ("[base.sensor]\npads = 'quadd'\n", "(did you mean 'quad'?)"),
         ("[base.adc]\nbitz = 8\n", "(did you mean 'bits'?)"),
     ],
 )
@@ -618,7 +621,7 @@ def test_ray_backend_same_table(finished, tmp_path):
     assert same_table(res["summary"], pq.read_table(ref_out / "summary.parquet"))
 
 
-TINY = "[base]\nduration = 0.1\n"
+TINY = "[base]\nrun.duration = 0.1\n"
 
 
 def _sweep_error(capsys, *needles):
@@ -669,7 +672,10 @@ def test_write_failure_is_an_error(tmp_path, monkeypatch, capsys):
     def denied(path, write):
         raise PermissionError(13, "Permission denied", str(path))
 
-    monkeypatch.setattr(sweep, "atomic_write", denied)
+    from khr3hv.sweep import execute, store
+
+    monkeypatch.setattr(store, "atomic_write", denied)
+    monkeypatch.setattr(execute, "atomic_write", denied)
     spec = write(tmp_path, TINY)
     assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     _sweep_error(capsys, "cannot write --out", "Permission denied")
@@ -679,16 +685,23 @@ def test_non_utf8_spec_refused(tmp_path, capsys):
     from khr3hv import cli
 
     spec = tmp_path / "spec.toml"
-    spec.write_bytes(b"[base]\nduration = 0.1 # \xff\n")
+    spec.write_bytes(b"[base]\nrun.duration = 0.1 # \xff\n")
     assert cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
-    _sweep_error(capsys, "spec.toml: not UTF-8 text (byte 24)")
+    _sweep_error(capsys, "spec.toml: not UTF-8 text (byte 28)")
     assert not (tmp_path / "o").exists()
 
 
 def test_huge_grid_refused_before_it_is_built():
     # 1e10 points: building them first took 38 s and then ran out of memory
-    fields = ["seed", "controller.v_ref", "perturb_xy", "perturb_yaw", "adc.noise"]
-    fields += ["duration", "sensor.pi", "sensor.r0", "sensor.rm", "adc.bits"]
+    fields = ["run.seed", "controller.v_ref", "run.perturb_xy", "run.perturb_yaw"]
+    fields += [
+        "adc.noise",
+        "run.duration",
+        "sensor.pi",
+        "sensor.r0",
+        "sensor.rm",
+        "adc.bits",
+    ]
     text = "[grid]\n" + "".join(f"{f} = {list(range(1, 11))}\n" for f in fields)
     t0 = time.perf_counter()
     with pytest.raises(sweep.SpecError, match=r"10000000000 episodes: must be <= "):
@@ -718,7 +731,8 @@ def test_signal_a_library_wraps_or_swallows_still_stops(tmp_path, monkeypatch, h
     from khr3hv import cli
 
     spec = write(
-        tmp_path, "chunk_size = 1\n[base]\nduration = 0.05\n[grid]\nseed = [1, 2]\n"
+        tmp_path,
+        "chunk_size = 1\n[base]\nrun.duration = 0.05\n[grid]\nrun.seed = [1, 2]\n",
     )
     real = sweep.run_chunk
 
@@ -732,7 +746,9 @@ def test_signal_a_library_wraps_or_swallows_still_stops(tmp_path, monkeypatch, h
                 raise RuntimeError("a library's error") from e
         return cols
 
-    monkeypatch.setattr(sweep, "run_chunk", run_chunk)
+    from khr3hv.sweep import execute
+
+    monkeypatch.setattr(execute, "run_chunk", run_chunk)
     out = tmp_path / "out"
     before = signal.getsignal(signal.SIGTERM)
     assert cli.main(sweep_cmd(spec, out)) == 128 + signal.SIGTERM

@@ -352,11 +352,11 @@ def test_height_fields_meet_the_sole_points_with_sliding_friction():
 def test_batch_field_diff_sees_every_models_options():
     """A model in the middle of a batch whose options differ (not an array
     field) makes the batch use set_models, not per-field expansion."""
-    from khr3hv.terrains._registry import _differing_fields
+    from khr3hv.terrains import differing_fields
 
     from khr3hv import scene
 
     a, b, c = (scene.build_model() for _ in range(3))
-    assert _differing_fields([a, b, c]) == set()
+    assert differing_fields([a, b, c]) == set()
     b.opt.timestep = 0.002
-    assert _differing_fields([a, b, c]) is None
+    assert differing_fields([a, b, c]) is None

@@ -1,0 +1,541 @@
+"""The scenario configuration: one nested, frozen description of an episode
+(terrain, sensor, controller, ADC, run) with one loader that validates it.
+
+A scenario file's tables, a sweep's base and swept fields, the `walk`
+environment's options and the `run` command's flags are all read by `load`,
+and the fields each accepts come from the dataclasses here and in the
+sections' own modules (terrains, sensor.SensorParams, the controllers'
+configs, mcu.ADCConfig):
+
+    [terrain]    preset = NAME or FILE.toml (or kind = ...), then its fields
+    [sensor]     preset = NAME or FILE.toml, pads = "single" | "quad",
+                 then SensorParams fields
+    [controller] name = "table2", then the controller config's fields
+    [adc]        ADCConfig fields
+    [run]        RunConfig fields (duration, seed, perturbations, ...)
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from khr3hv.cli import did_you_mean
+
+SECTIONS = ("terrain", "sensor", "controller", "adc", "run")
+PADS = ("single", "quad")
+# a section given as a string names this field of it: terrain = "smooth-hard"
+SHORTHAND = {"terrain": "preset", "sensor": "preset", "controller": "name"}
+DEFAULT_CONTROLLER = "table2"
+
+
+class ConfigError(ValueError):
+    """A bad scenario field; the message names it and what it may be."""
+
+
+@dataclass(frozen=True)
+class Limit:
+    """What a run field may hold: kind (float, int or bool) and for numbers
+    the range [lo, hi] (lo excluded when lo_open; hi None: no upper bound)."""
+
+    kind: type
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    unit: str = ""
+    help: str = ""
+
+    def words(self) -> str:
+        """The allowed values in words, e.g. "in (0, 3600] s"."""
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is int:
+            return f"an integer >= {self.lo}"
+        top = "pi" if self.hi == math.pi else f"{self.hi:g}"
+        return f"in {'(' if self.lo_open else '['}{self.lo:g}, {top}] {self.unit}"
+
+    def check(self, value: Any, name: str) -> Any:
+        """value as this kind, or a ConfigError naming it (`name`)."""
+        bad = ConfigError(f"{name} = {value!r}: must be {self.words()}")
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise bad
+            return value
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise bad
+        out = ConfigError(f"{name} = {value!r} is out of range: must be {self.words()}")
+        if self.kind is int:
+            if not isinstance(value, numbers.Integral):
+                raise bad
+            if value < self.lo:
+                raise out
+            return int(value)
+        v = float(value)
+        low_ok = self.lo < v if self.lo_open else self.lo <= v
+        if not (math.isfinite(v) and low_ok and (self.hi is None or v <= self.hi)):
+            raise out
+        return v
+
+
+def _field(default: Any, limit: Limit) -> Any:
+    return dataclasses.field(default=default, metadata={"limit": limit})
+
+
+def limit(cls: type, name: str) -> Limit:
+    """The Limit of run field `name` of dataclass cls."""
+    return {f.name: f for f in dataclasses.fields(cls)}[name].metadata["limit"]
+
+
+def _check_limits(obj: Any, base: type) -> None:
+    """Check (and convert) obj's fields that `base` declares with a Limit;
+    errors name them as Class.field."""
+    for f in dataclasses.fields(base):
+        lim = f.metadata.get("limit")
+        if lim is not None:
+            name = f"{type(obj).__name__}.{f.name}"
+            object.__setattr__(obj, f.name, lim.check(getattr(obj, f.name), name))
+
+
+@dataclass(kw_only=True, frozen=True)
+class EpisodeFields:
+    """The [run] fields every episode of a batch shares: duration [s];
+    perturb_xy [m] and perturb_yaw [rad], the initial torso offset and heading
+    drawn uniformly in +-these from the episode seed; vary_terrain_seed: the
+    episode seed also seeds generated terrain (rough height fields)."""
+
+    duration: float = _field(
+        10.0, Limit(float, 0.0, 3600.0, lo_open=True, unit="s", help="simulated time")
+    )
+    perturb_xy: float = _field(
+        0.002, Limit(float, 0.0, 0.05, unit="m", help="initial torso offset, +-")
+    )
+    perturb_yaw: float = _field(
+        0.02, Limit(float, 0.0, math.pi, unit="rad", help="initial heading, +-")
+    )
+    vary_terrain_seed: bool = _field(
+        True, Limit(bool, help="the episode seed also seeds generated terrain")
+    )
+
+    def __post_init__(self) -> None:
+        _check_limits(self, EpisodeFields)
+
+
+@dataclass(kw_only=True, frozen=True)
+class RunConfig(EpisodeFields):
+    """[run]: the episode fields and the episode's seed."""
+
+    seed: int = _field(0, Limit(int, 0, help="episode seed"))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_limits(self, RunConfig)
+
+
+def check_ticks(duration: float, period: float, name: str = "duration") -> None:
+    """An episode steps whole control periods: any other duration would be
+    simulated rounded, so it is an error."""
+    n = round(duration / period)
+    if n < 1 or abs(n * period - duration) > 1e-9:
+        raise ConfigError(
+            f"{name} = {duration!r}: must be a whole number of control "
+            f"periods (adc period {period:g} s), e.g. {max(n, 1) * period:g}"
+        )
+
+
+@dataclass(kw_only=True, frozen=True)
+class TerrainConfig:
+    """label: how runs name it (the preset, a file's stem, or the kind)."""
+
+    label: str
+    ground: Any  # terrains.Terrain
+
+
+@dataclass(kw_only=True, frozen=True)
+class SensorConfig:
+    """preset: the name or .toml file it came from; params: the resolved
+    sensor.SensorParams; pads: "single" or "quad" (summed per foot)."""
+
+    preset: str
+    pads: str
+    params: Any
+
+
+@dataclass(kw_only=True, frozen=True)
+class ControllerConfig:
+    """name: a registered controller; params: its config dataclass."""
+
+    name: str
+    params: Any
+
+
+@dataclass(kw_only=True, frozen=True)
+class ScenarioConfig:
+    """One scenario, every section resolved and checked."""
+
+    name: str
+    terrain: TerrainConfig
+    sensor: SensorConfig
+    controller: ControllerConfig
+    adc: Any  # mcu.ADCConfig
+    run: RunConfig
+
+    def episode_config(self):
+        """The khr3hv.episode.EpisodeConfig that runs it."""
+        from khr3hv import episode
+
+        return episode.EpisodeConfig(
+            terrain=self.terrain.ground,
+            controller=self.controller.name,
+            controller_config=self.controller.params,
+            adc=self.adc,
+            sensor=self.sensor.params,
+            pads=self.sensor.pads,
+            **episode_fields(self.run),
+        )
+
+    def describe(self) -> dict:
+        """Every resolved field, as summary.json and recordings keep it."""
+        from khr3hv import terrains
+
+        g = self.terrain.ground
+        if self.run.vary_terrain_seed:
+            g = terrains.replace(g, seed=self.run.seed)
+        return {
+            "name": self.name,
+            "terrain": {"label": self.terrain.label, **g.metadata()},
+            "sensor": {
+                "preset": self.sensor.preset,
+                "pads": self.sensor.pads,
+                "params": dataclasses.asdict(self.sensor.params),
+            },
+            "controller": {
+                "name": self.controller.name,
+                **dataclasses.asdict(self.controller.params),
+            },
+            "adc": dataclasses.asdict(self.adc),
+            "run": dataclasses.asdict(self.run),
+        }
+
+
+def episode_fields(obj: Any) -> dict:
+    """obj's EpisodeFields values by name (a RunConfig, WalkConfig, ...)."""
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(EpisodeFields)}
+
+
+# -- field lists -------------------------------------------------------------
+
+
+def section_fields(section: str) -> list[str]:
+    """The fields a section's table accepts, in a stable order."""
+    from khr3hv import controllers, sensor, terrains
+    from khr3hv.mcu import ADCConfig
+
+    if section == "terrain":
+        names = set()
+        for cls in terrains.KINDS.values():
+            names |= {f.name for f in dataclasses.fields(cls)}
+        return ["preset", "kind", *sorted(names)]
+    if section == "sensor":
+        return ["preset", "pads", *_names(sensor.SensorParams)]
+    if section == "controller":
+        names = set()
+        for n in controllers.names():
+            names |= set(_names(controllers.config_class(n)))
+        return ["name", *sorted(names)]
+    if section == "adc":
+        return _names(ADCConfig)
+    if section == "run":
+        return _names(RunConfig)
+    raise KeyError(section)
+
+
+def paths() -> list[str]:
+    """Every field as section.field: what a sweep may set."""
+    return [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
+
+
+def _names(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+# -- the loader ---------------------------------------------------------------
+
+
+class _Names:
+    """How an error names a field: its override's own label (a flag, a swept
+    field with its point), else where it is in the file."""
+
+    def __init__(self, where: str, table: str, labels: Mapping[str, str]):
+        self.where, self.table, self.labels = where, table, labels
+
+    def __call__(self, section: str, field: str | None = None) -> str:
+        for key in (f"{section}.{field}", section) if field else (section,):
+            if key in self.labels:
+                return self.labels[key]
+        if field is None:
+            return f"{self.where}[{self.table}{section}]"
+        return f"{self.where}[{self.table}{section}] {field}"
+
+    def base_dir(self, section: str, field: str, base_dir: str) -> str:
+        """Paths given as overrides are relative to the working directory."""
+        overridden = f"{section}.{field}" in self.labels or section in self.labels
+        return "" if overridden else base_dir
+
+
+def merge(tables: Mapping, overrides: Mapping[str, Any]) -> dict:
+    """tables with overrides applied: "section.field" sets one field (a
+    section given as a string becomes its SHORTHAND table first); "section"
+    or "name" replaces the whole entry."""
+    out = copy.deepcopy(dict(tables))
+    for path, value in overrides.items():
+        if "." not in path:
+            out[path] = value
+            continue
+        section, field = path.split(".", 1)
+        t = out.get(section, {})
+        if isinstance(t, str) and section in SHORTHAND:
+            t = {SHORTHAND[section]: t}
+        out[section] = {**(t if isinstance(t, dict) else {}), field: value}
+    return out
+
+
+def load(
+    tables: Mapping | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    labels: Mapping[str, str] | None = None,
+    where: str = "",
+    table: str = "",
+    base_dir: str | Path = "",
+    allow_name: bool = True,
+) -> ScenarioConfig:
+    """The ScenarioConfig of `tables` (a scenario file's, a sweep's base)
+    with `overrides` ({"run.duration": 5.0, "terrain": "smooth-soft", ...})
+    applied. Errors are ConfigErrors naming the field: as labels[path] for an
+    overridden one, else as `where`[`table`section] field; relative files
+    are looked up in base_dir (overrides' in the working directory)."""
+    overrides = dict(overrides or {})
+    labels = {p: labels.get(p, p) if labels else p for p in overrides} | dict(
+        labels or {}
+    )
+    name_of = _Names(where, table, labels)
+    d = merge(tables or {}, overrides)
+    allowed = (*(("name",) if allow_name else ()), *SECTIONS)
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        home = [s for s in SECTIONS if extra[0] in section_fields(s)]
+        hint = (
+            f" (it belongs in [{table}{home[0]}])"
+            if home
+            else did_you_mean(extra[0], allowed)
+        )
+        raise ConfigError(
+            f"{where}{f'[{table[:-1]}] ' if table else ''}unknown field "
+            f"{extra[0]!r}{hint}; allowed: {', '.join(allowed)}"
+        )
+    sec = {s: _table(d.get(s, {}), s, name_of) for s in SECTIONS}
+    base_dir = str(base_dir)
+
+    terrain = _terrain(sec["terrain"], name_of, base_dir)
+    sensor = _sensor(sec["sensor"], name_of, base_dir)
+    controller = _controller(sec["controller"], name_of)
+    adc = _adc(sec["adc"], name_of)
+    run = _run(sec["run"], name_of, adc.period)
+    name = d.get("name")
+    if name is not None:
+        check_name(name, labels.get("name", f"{where}name"))
+    name = name or f"{terrain.label}-{controller.name}-s{run.seed}"
+    return ScenarioConfig(
+        name=name,
+        terrain=terrain,
+        sensor=sensor,
+        controller=controller,
+        adc=adc,
+        run=run,
+    )
+
+
+def check_name(name: Any, src: str) -> None:
+    if not isinstance(name, str) or not name or "/" in name or name.startswith("."):
+        raise ConfigError(
+            f"{src} = {name!r}: must be a non-empty file name (no '/', "
+            "not starting with '.')"
+        )
+
+
+def _table(v: Any, section: str, name_of: _Names) -> dict:
+    if isinstance(v, str) and section in SHORTHAND:
+        return {SHORTHAND[section]: v}
+    if not isinstance(v, dict):
+        raise ConfigError(f"{name_of(section)} must be a table, got {v!r}")
+    return dict(v)
+
+
+def _unknown(d: Mapping, allowed, section: str, name_of: _Names) -> None:
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        raise ConfigError(
+            f"{name_of(section)} unknown field {extra[0]!r}"
+            f"{did_you_mean(extra[0], allowed)}; allowed: "
+            f"{', '.join(sorted(allowed))}"
+        )
+
+
+def _dataclass(cls: type, fields: dict, section: str, name_of: _Names):
+    from khr3hv.fields import check_numbers
+
+    _unknown(fields, _names(cls), section, name_of)
+    try:
+        check_numbers(cls, fields)
+        return cls(**fields)
+    except (ValueError, TypeError) as e:
+        raise ConfigError(_named(str(e), section, fields, name_of)) from None
+
+
+def _named(msg: str, section: str, fields: Mapping, name_of: _Names) -> str:
+    """A section's error "field = ..." with the field named as name_of does."""
+    for k in fields:
+        if msg.startswith(f"{k} ="):
+            return name_of(section, k) + msg[len(k) :]
+    return f"{name_of(section)} {msg}"
+
+
+def _terrain(t: dict, name_of: _Names, base_dir: str) -> TerrainConfig:
+    from khr3hv import terrains
+
+    t = dict(t)
+    spec = t.get("preset", "smooth-hard" if "kind" not in t else None)
+    where = name_of("terrain", "preset" if "preset" in t else None)
+    if spec is not None:
+        if not isinstance(spec, str):
+            raise ConfigError(
+                f"{where} = {spec!r}: must be a preset name or a .toml file, "
+                f"one of {terrains.names()}"
+            )
+        if not spec.endswith(".toml") and spec not in terrains.PRESETS:
+            raise ConfigError(
+                f"{where} = {spec!r} is unknown"
+                f"{did_you_mean(spec, terrains.names())}: must be a .toml file "
+                f"or one of {terrains.names()}"
+            )
+        t["preset"] = spec
+    rest = {k: v for k, v in t.items() if k != "preset"}
+    if spec is None:
+        label = str(t.get("kind"))
+    elif spec.endswith(".toml"):
+        label = Path(spec).stem + ("-custom" if rest else "")
+    else:
+        label = spec + ("-custom" if rest else "")
+    src = name_of("terrain")
+    try:
+        ground = terrains.from_table(
+            t, where=src, base_dir=name_of.base_dir("terrain", "preset", base_dir)
+        )
+    except (ValueError, TypeError, KeyError, OSError) as e:
+        msg = str(e)  # a terrain's own check names Class.field
+        raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
+    return TerrainConfig(label=label, ground=ground)
+
+
+def sensor_params(spec: Any, src: str, base_dir: str = ""):
+    """SensorParams of a preset name or a sensor .toml file (khr3hv fit
+    --out; relative to base_dir), or a ConfigError naming it as src."""
+    from khr3hv import sensor
+
+    if not isinstance(spec, str):
+        raise ConfigError(
+            f"{src} = {spec!r}: must be a preset name or a sensor .toml file, "
+            f"one of {sorted(sensor.PRESETS)}"
+        )
+    from khr3hv.fields import preset_file
+
+    path = preset_file(spec, base_dir)
+    if path is not None:
+        from khr3hv.fit import load_sensor_toml
+
+        try:
+            return load_sensor_toml(path)
+        except OSError as e:
+            raise ConfigError(f"{src} = {spec!r}: {e.strerror}") from None
+        except ValueError as e:
+            raise ConfigError(f"{src}: {e}") from None
+    if spec not in sensor.PRESETS:
+        raise ConfigError(
+            f"{src} = {spec!r} is unknown{did_you_mean(spec, sensor.PRESETS)}"
+            f": must be one of {sorted(sensor.PRESETS)} or a sensor .toml file"
+        )
+    return sensor.preset(spec)
+
+
+def _sensor(s: dict, name_of: _Names, base_dir: str) -> SensorConfig:
+    from khr3hv import sensor
+
+    _unknown(s, section_fields("sensor"), "sensor", name_of)
+    spec = s.pop("preset", sensor.DEFAULT_PRESET)
+    pads = s.pop("pads", "single")
+    params = sensor_params(
+        spec,
+        name_of("sensor", "preset"),
+        name_of.base_dir("sensor", "preset", base_dir),
+    )
+    if pads not in PADS:
+        raise ConfigError(
+            f"{name_of('sensor', 'pads')} = {pads!r}{did_you_mean(pads, PADS)}: "
+            "must be 'single' or 'quad'"
+        )
+    if s:
+        from khr3hv.fields import check_numbers
+
+        try:
+            check_numbers(sensor.SensorParams, s)
+            params = params.replace(**s)
+        except (ValueError, TypeError) as e:
+            raise ConfigError(_named(str(e), "sensor", s, name_of)) from None
+    return SensorConfig(preset=spec, pads=pads, params=params)
+
+
+def _controller(c: dict, name_of: _Names) -> ControllerConfig:
+    from khr3hv import controllers
+
+    name = c.pop("name", DEFAULT_CONTROLLER)
+    if name not in controllers.names():
+        raise ConfigError(
+            f"{name_of('controller', 'name')} = {name!r} is unknown"
+            f"{did_you_mean(name, controllers.names())}: must be one of "
+            f"{controllers.names()}"
+        )
+    cls = controllers.config_class(name)
+    if "v_ref" in c and "v_ref" not in _names(cls):
+        raise ConfigError(
+            f"{name_of('controller', 'v_ref')}: controller {name!r} has no v_ref "
+            "threshold"
+        )
+    return ControllerConfig(name=name, params=_dataclass(cls, c, "controller", name_of))
+
+
+def _adc(a: dict, name_of: _Names):
+    from khr3hv import terrains
+    from khr3hv.mcu import ADCConfig
+
+    adc = _dataclass(ADCConfig, a, "adc", name_of)
+    dt = terrains.DESIGN_TIMESTEP  # the model's physics step
+    if abs(round(adc.period / dt) * dt - adc.period) > 1e-9:
+        raise ConfigError(
+            f"{name_of('adc', 'period')} = {adc.period!r}: must be a multiple of "
+            f"the {dt:g} s physics timestep"
+        )
+    return adc
+
+
+def _run(r: dict, name_of: _Names, period: float) -> RunConfig:
+    _unknown(r, _names(RunConfig), "run", name_of)
+    values = {k: limit(RunConfig, k).check(v, name_of("run", k)) for k, v in r.items()}
+    run = RunConfig(**values)
+    check_ticks(run.duration, period, name_of("run", "duration"))
+    return run
