@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from khr3hv.cli import did_you_mean
+from khr3hv.mcu import ADCConfig
+from khr3hv.sensor import DEFAULT_PRESET
 
 SECTIONS = ("terrain", "sensor", "controller", "adc", "run")
 PADS = ("single", "quad")
@@ -127,6 +129,28 @@ class EpisodeFields:
 
 
 @dataclass(kw_only=True, frozen=True)
+class EpisodeConfig(EpisodeFields):
+    """One batch of episodes: the run fields of khr3hv.config.EpisodeFields
+    (duration [s], perturb_xy [m], perturb_yaw [rad], vary_terrain_seed),
+    checked at construction, and
+
+    terrain: a preset name, .toml path or Terrain, or one per episode.
+    controller / controller_config: a registered controller and its config
+      (None: defaults; a dict: fields).
+    adc: the MCU's ADC (its period is the control period).
+    sensor: preset name or SensorParams; pads ("single" or "quad": summed
+      per foot).
+    """
+
+    terrain: Any = "smooth-hard"
+    controller: str = "table2"
+    controller_config: Any = None
+    adc: ADCConfig = dataclasses.field(default_factory=ADCConfig)
+    sensor: Any = DEFAULT_PRESET
+    pads: str = "single"
+
+
+@dataclass(kw_only=True, frozen=True)
 class RunConfig(EpisodeFields):
     """[run]: the episode fields and the episode's seed."""
 
@@ -185,11 +209,9 @@ class ScenarioConfig:
     adc: Any  # mcu.ADCConfig
     run: RunConfig
 
-    def episode_config(self):
-        """The khr3hv.episode.EpisodeConfig that runs it."""
-        from khr3hv import episode
-
-        return episode.EpisodeConfig(
+    def episode_config(self) -> EpisodeConfig:
+        """The EpisodeConfig that runs it (khr3hv.episode.run)."""
+        return EpisodeConfig(
             terrain=self.terrain.ground,
             controller=self.controller.name,
             controller_config=self.controller.params,

@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -37,9 +37,9 @@ import mujoco.batch
 import numpy as np
 
 from khr3hv import controllers, robot, scene, terrains
-from khr3hv.config import EpisodeFields, RunConfig, check_ticks, limit
-from khr3hv.mcu import MCU, ADCConfig
-from khr3hv.sensor import DEFAULT_PRESET, NOUT, OUTPUTS
+from khr3hv.config import EpisodeConfig, RunConfig, check_ticks, limit
+from khr3hv.mcu import MCU
+from khr3hv.sensor import NOUT, OUTPUTS
 
 FALL_HEIGHT_FRACTION = 0.6
 FALL_TILT = math.radians(45)
@@ -47,28 +47,6 @@ CONTACT_FORCE = 0.1  # [N] on the foot pad: contact
 MIN_AIR_TIME = 0.03  # [s]
 MIN_LIFT = 0.005  # [m]
 _F, _V = OUTPUTS.index("f_press"), OUTPUTS.index("V_out")
-
-
-@dataclass(kw_only=True, frozen=True)
-class EpisodeConfig(EpisodeFields):
-    """One batch of episodes: the run fields of khr3hv.config.EpisodeFields
-    (duration [s], perturb_xy [m], perturb_yaw [rad], vary_terrain_seed),
-    checked at construction, and
-
-    terrain: a preset name, .toml path or Terrain, or one per episode.
-    controller / controller_config: a registered controller and its config
-      (None: defaults; a dict: fields).
-    adc: the MCU's ADC (its period is the control period).
-    sensor: preset name or SensorParams; pads ("single" or "quad": summed
-      per foot).
-    """
-
-    terrain: Any = "smooth-hard"
-    controller: str = "table2"
-    controller_config: Any = None
-    adc: ADCConfig = field(default_factory=ADCConfig)
-    sensor: Any = DEFAULT_PRESET
-    pads: str = "single"
 
 
 @dataclass
