@@ -1,0 +1,110 @@
+"""The layout shows the architecture: library modules hold no command line,
+no module imports another's private names, and the imports form no cycle
+(lazy imports inside functions included)."""
+
+import ast
+from pathlib import Path
+
+REPO = Path(__file__).parents[1]
+# the folders that install as khr3hv, khr3hv.controllers, khr3hv.terrains
+ROOTS = {
+    "khr3hv": "khr3hv",
+    "khr3hv.controllers": "controllers",
+    "khr3hv.terrains": "terrains",
+}
+# the command line: the entry point and one module per command
+CLI = {"khr3hv.cli", "khr3hv.__main__"}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for pkg, folder in ROOTS.items():
+        for f in (REPO / folder).rglob("*.py"):
+            parts = [p for p in f.relative_to(REPO / folder).with_suffix("").parts]
+            parts = [p for p in parts if p != "__init__"]
+            out[".".join([pkg, *parts])] = f
+    return out
+
+
+def _imports(name: str, path: Path, mods: dict) -> list[tuple[str, str | None]]:
+    """(module imported, name taken from it or None) for every import."""
+    pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, None) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[: len(pkg.split(".")) - (node.level - 1)]
+                base = ".".join(up + ([base] if base else []))
+            for a in node.names:
+                if f"{base}.{a.name}" in mods:
+                    out.append((f"{base}.{a.name}", None))
+                else:
+                    out.append((base, a.name))
+    return out
+
+
+def _own(target: str, mods: dict) -> str | None:
+    while target and target not in mods:
+        target = target.rpartition(".")[0]
+    return target or None
+
+
+def test_no_import_cycles():
+    mods = _modules()
+    edges = {m: set() for m in mods}
+    for m, f in mods.items():
+        for target, _ in _imports(m, f, mods):
+            t = _own(target, mods)
+            # a package's __init__ re-exports its submodules: not a dependency
+            if t and t != m and not m.startswith(t + "."):
+                edges[m].add(t)
+    seen, stack, cycles = set(), [], []
+
+    def visit(v):
+        if v in stack:
+            cycles.append(stack[stack.index(v) :] + [v])
+            return
+        if v in seen:
+            return
+        seen.add(v)
+        stack.append(v)
+        for w in sorted(edges[v]):
+            visit(w)
+        stack.pop()
+
+    for v in sorted(mods):
+        visit(v)
+    assert cycles == []
+
+
+def test_library_modules_hold_no_command_line():
+    mods = _modules()
+    for m, f in mods.items():
+        if m in CLI or m.endswith("_cmd"):
+            continue
+        names = {t for t, _ in _imports(m, f, mods)}
+        assert "argparse" not in names, m
+
+
+def test_no_private_name_imported_across_modules():
+    mods = _modules()
+    bad = []
+    for m, f in mods.items():
+        for target, name in _imports(m, f, mods):
+            owner = _own(target, mods)
+            if owner is None or owner == m:
+                continue
+            private_module = any(p.startswith("_") for p in owner.split(".")[1:])
+            # a package may use its own private submodules (terrains._core)
+            inside = (
+                m.rpartition(".")[0] == owner.rpartition(".")[0]
+                or m == (owner.rpartition(".")[0])
+            )
+            if name and name.startswith("_") and not name.startswith("__"):
+                bad.append(f"{m} imports {name} from {owner}")
+            elif private_module and not inside and owner != "khr3hv._native":
+                bad.append(f"{m} imports private module {owner}")
+    assert bad == []
