@@ -9,10 +9,10 @@ import sys
 from pathlib import Path
 
 from khr3hv.cli import cannot_write, error
+from khr3hv.interrupts import Interrupts
+from khr3hv.progress import run_progress
 from khr3hv.scenario import (
     URL_SCHEMES,
-    Interrupts,
-    Progress,
     Scenario,
     ScenarioError,
     check_out_path,
@@ -60,7 +60,7 @@ def handle(args: argparse.Namespace) -> int:
         f"{sc.config.controller}, {sc.config.duration:g} s, seed {sc.seed} -> {out}",
         file=sys.stderr,
     )
-    prog = None if args.quiet else Progress(sc.config.duration)
+    prog = None if args.quiet else run_progress(sc.config.duration)
     # SIGINT and SIGTERM unwind, so execute removes its temporary directory
     with Interrupts() as stop:
         try:

@@ -24,17 +24,16 @@ import json
 import math
 import os
 import shutil
-import signal
 import socket
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from khr3hv import config
 from khr3hv.cli import did_you_mean
+from khr3hv.interrupts import Interrupts
 
 URL_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
 SECTIONS = ("name", *config.SECTIONS)
@@ -224,63 +223,6 @@ def format_table(s: dict) -> str:
     return "\n".join(f"  {a:<{w}}  {b}" for a, b in rows)
 
 
-def hms(seconds: float) -> str:
-    """H:MM:SS of a duration (time left in progress lines)."""
-    s = max(0, round(seconds))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
-class Progress:
-    """Simulated time done, with the wall-clock time left, on stderr: a \\r
-    bar on a terminal; otherwise a line at 25, 50 and 75 % and one at 100 %
-    when the episode is done."""
-
-    def __init__(self, total: float, stream=None, tty: bool | None = None):
-        self.total, self.stream = total, stream or sys.stderr
-        self.tty = self.stream.isatty() if tty is None else tty
-        self.last = -1
-        self.t0 = time.monotonic()
-
-    def _left(self, frac: float) -> str:
-        if frac >= 1.0:
-            return "0:00:00 left"
-        if frac < 0.01:  # too early for an estimate
-            return "? left"
-        wall = time.monotonic() - self.t0
-        return f"{hms(wall * (1 - frac) / frac)} left"
-
-    def _line(self, t: float, frac: float) -> str:
-        return (
-            f"{int(frac * 100):3d}%  t = {t:6.2f} / {self.total:g} s, "
-            f"{self._left(frac)}"
-        )
-
-    def __call__(self, t: float) -> None:
-        frac = min(1.0, (t + 1e-9) / self.total) if self.total > 0 else 1.0
-        if self.tty:
-            pct = int(frac * 100)
-            if pct != self.last:
-                self.last = pct
-                bar = "#" * (pct // 4)
-                self.stream.write(f"\r  [{bar:<25}] {self._line(t, frac)}")
-                self.stream.flush()
-        else:
-            q = int(frac * 4)  # a line at 25, 50, 75 %; done() writes 100 %
-            if q != self.last and 0 < q < 4:
-                self.last = q
-                print(f"  {self._line(t, frac)}", file=self.stream)
-
-    def done(self) -> None:
-        """The episode finished: show 100 % (the last tick may fall short
-        of it by one control period)."""
-        line = self._line(self.total, 1.0)
-        if self.tty:
-            self.stream.write(f"\r  [{'#' * 25}] {line}\n")
-        else:
-            print(f"  {line}", file=self.stream)
-        self.stream.flush()
-
-
 def earlier_run(out: Path) -> str | None:
     """Why directory `out` is not an earlier run's output (None: it is one,
     so --force may replace it): its entries must be only the files a run
@@ -360,7 +302,7 @@ def execute(
     connect: str | None = None,
     plots: bool = True,
     force: bool = False,
-    progress: Progress | None = None,
+    progress=None,
 ) -> dict:
     """Run the scenario and write out/ {recording.rrd, summary.json, plots};
     written to a temporary sibling directory that is renamed into place."""
@@ -390,7 +332,7 @@ def execute(
         R.finish()
         wall = time.perf_counter() - t0
         if progress is not None:
-            progress.done()
+            progress.finish()
         if rec is not None:
             # an unreachable viewer must not hang the run; the file is local
             try:
@@ -504,76 +446,3 @@ def remove_stale_tmp(out: Path) -> list[Path]:
         finally:
             os.close(fd)
     return removed
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM while a command runs; it exits 128 + signum."""
-
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-class Interrupts:
-    """While active, SIGINT and SIGTERM raise Interrupted in the main thread,
-    and the first signal's number stays in .signum however the exception
-    surfaces: a library may wrap it in another error or swallow it (one
-    raised in a __del__), so the exit code comes from .signum, not from the
-    exception, and check() raises a swallowed one at the next safe point.
-    After shield(), signals are only recorded, so cleanup runs to its end."""
-
-    _current: Interrupts | None = None
-
-    def __init__(self):
-        self.signum: int | None = None
-        self.shielded = False
-        self._old: dict = {}
-
-    def _handle(self, signum, frame):
-        if self.signum is None:
-            self.signum = signum
-        if not self.shielded:
-            raise Interrupted(signum)
-
-    @property
-    def code(self) -> int:
-        return 128 + (self.signum or signal.SIGINT)
-
-    def check(self) -> None:
-        if self.signum is not None and not self.shielded:
-            raise Interrupted(self.signum)
-
-    def shield(self) -> None:
-        self.shielded = True
-
-    @classmethod
-    def check_current(cls) -> None:
-        if cls._current is not None:
-            cls._current.check()
-
-    @classmethod
-    def shield_current(cls) -> None:
-        if cls._current is not None:
-            cls._current.shield()
-
-    @classmethod
-    def reinstall_current(cls) -> None:
-        """Take SIGINT and SIGTERM back from a library that set its own
-        (ray.init makes SIGTERM exit 15)."""
-        cur = cls._current
-        if cur is not None and threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                signal.signal(s, cur._handle)
-
-    def __enter__(self) -> Interrupts:
-        # handlers can be set in the main thread only (in-process callers)
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self._old[s] = signal.signal(s, self._handle)
-        self._prev, Interrupts._current = Interrupts._current, self
-        return self
-
-    def __exit__(self, *exc) -> None:
-        Interrupts._current = self._prev
-        for s, h in self._old.items():
-            signal.signal(s, signal.SIG_DFL if h is None else h)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from khr3hv import sweep
 from khr3hv.cli import cannot_write, error
+from khr3hv.interrupts import Interrupts
 
 
 def register(subparsers) -> None:
@@ -55,8 +56,6 @@ def register(subparsers) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    from khr3hv.scenario import Interrupts
-
     # the exit code comes from the signal, wherever it landed (stop.signum)
     with Interrupts() as stop:
         try:

@@ -1,7 +1,6 @@
 """`khr3hv run`: files written, summary.json schema, never overwriting."""
 
 import json
-import math
 import os
 
 import pytest
@@ -215,46 +214,6 @@ def test_crash_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         main(["run", "--duration", "1", "--quiet", "--out", str(tmp_path / "o")])
     assert list(tmp_path.iterdir()) == []
-
-
-def test_progress_line_and_tty():
-    import io
-
-    from khr3hv.scenario import Progress
-
-    s = io.StringIO()
-    p = Progress(1.0, stream=s, tty=False)
-    for k in range(100):  # the last tick is one period short of the end
-        p(k * 0.01)
-    p.done()
-    lines = s.getvalue().splitlines()
-    assert len(lines) == 4 and "\r" not in s.getvalue()
-    assert [ln.split("%")[0].strip() for ln in lines] == ["25", "50", "75", "100"]
-    assert all(ln.endswith(" left") for ln in lines), lines
-    assert lines[-1].strip() == "100%  t =   1.00 / 1 s, 0:00:00 left"
-    s = io.StringIO()
-    p = Progress(1.0, stream=s, tty=True)
-    for k in range(100):
-        p(k * 0.01)
-    assert "100%" not in s.getvalue()
-    p.done()
-    assert s.getvalue().count("\r") == 101 and s.getvalue().endswith(
-        "100%  t =   1.00 / 1 s, 0:00:00 left\n"
-    )
-    assert "? left" in s.getvalue().split("\r")[1]  # no estimate at 0 %
-    assert not math.isnan(p.total)
-
-
-def test_progress_time_left_from_wall_clock():
-    import io
-
-    from khr3hv.scenario import Progress
-
-    s = io.StringIO()
-    p = Progress(10.0, stream=s, tty=False)
-    p.t0 -= 30.0  # a quarter done in 30 s: 90 s left
-    p(2.5)
-    assert s.getvalue().strip() == "25%  t =   2.50 / 10 s, 0:01:30 left"
 
 
 def test_v_ref_spellings(tmp_path, capsys):

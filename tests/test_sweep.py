@@ -469,38 +469,6 @@ def test_stale_temp_files_removed_only_under_the_lock(tmp_path):
     assert not (other / ".spec.toml.77.tmp").exists()
 
 
-def test_progress_lines():
-    import io
-
-    s = io.StringIO()
-    bar = sweep.Progress(10, done=2, stream=s, every=0)
-    bar.t0 -= 2.0  # 4 episodes in 2 s: 2 ep/s, 4 left: 2 s
-    bar.update(4)
-    line = s.getvalue().strip()
-    assert line.endswith(" 60%  6/10 episodes 2.00 ep/s, 0:00:02 left"), line
-    assert "\r" not in s.getvalue()
-    bar.every = math.inf
-    bar.update(4)  # the last chunk: a line at 100 % whatever the interval
-    line = s.getvalue().strip().splitlines()[-1]
-    assert line.endswith("100%  10/10 episodes 4.00 ep/s, 0:00:00 left"), line
-
-
-def test_progress_reaches_100_on_a_tty():
-    import io
-
-    class Tty(io.StringIO):
-        def isatty(self):
-            return True
-
-    s = Tty()
-    bar = sweep.Progress(3, stream=s, every=math.inf)
-    for _ in range(3):
-        bar.update(1)
-    bar.close()
-    assert s.getvalue().count("\r") == 3 and s.getvalue().endswith(" left\n")
-    assert "100%  3/3 episodes" in s.getvalue().split("\r")[-1]
-
-
 def test_sweep_plot(finished, capsys):
     from khr3hv import cli
 
@@ -761,7 +729,7 @@ def test_signal_a_library_wraps_or_swallows_still_stops(tmp_path, monkeypatch, h
 def test_ray_sigterm_handler_taken_back(monkeypatch):
     """ray.init sets a SIGTERM handler that exits 15; the sweep takes the
     signal back so SIGTERM still exits 143."""
-    from khr3hv.scenario import Interrupted, Interrupts
+    from khr3hv.interrupts import Interrupted, Interrupts
 
     def ray_handler(signum, frame):
         raise SystemExit(signum)

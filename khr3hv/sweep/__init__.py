@@ -10,7 +10,7 @@ statistics). docs/sweep.md describes the spec, the outputs and the resume
 rules; the command line is khr3hv.sweep_cmd.
 """
 
-from khr3hv.sweep.execute import Progress, finish, run_chunk, run_sweep
+from khr3hv.sweep.execute import finish, run_chunk, run_sweep
 from khr3hv.sweep.plan import (
     DEFAULT_CHUNK,
     FORMAT,
@@ -55,7 +55,6 @@ __all__ = [
     "TOP_KEYS",
     "Episode",
     "Plan",
-    "Progress",
     "SpecError",
     "atomic_write",
     "check_out",

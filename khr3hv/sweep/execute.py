@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from khr3hv.interrupts import Interrupts
+from khr3hv.progress import sweep_progress
 from khr3hv.sweep.plan import Episode, Plan, SpecError
 from khr3hv.sweep.store import (
     EPISODES_FILE,
@@ -72,55 +72,6 @@ def run_chunk(
     return cols
 
 
-class Progress:
-    """Episodes done / total, episodes/s of this run and time left, on
-    stderr: one line redrawn with \\r on a TTY, a line per update otherwise."""
-
-    def __init__(self, total: int, done: int = 0, stream=None, every: float = 5.0):
-        self.total, self.done, self.start_done = total, done, done
-        self.stream = stream or sys.stderr
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.t0 = time.monotonic()
-        self.every, self.last = every, -math.inf
-
-    def line(self) -> str:
-        dt = time.monotonic() - self.t0
-        n = self.done - self.start_done
-        rate = n / dt if dt > 0 and n else 0.0
-        left = (self.total - self.done) / rate if rate else math.nan
-        frac = self.done / self.total if self.total else 1.0
-        if self.done >= self.total:
-            left = 0.0
-        width = 24
-        bar = "#" * round(frac * width)
-        eta = "?" if math.isnan(left) else _hms(left)
-        return (
-            f"sweep [{bar:<{width}}] {int(frac * 100):3d}%  {self.done}/{self.total} "
-            f"episodes {rate:.2f} ep/s, {eta} left"
-        )
-
-    def update(self, n: int, force: bool = False) -> None:
-        self.done += n
-        now = time.monotonic()
-        if self.tty:
-            self.stream.write("\r" + self.line())
-        elif force or self.done == self.total or now - self.last >= self.every:
-            self.stream.write(self.line() + "\n")
-            self.last = now
-        self.stream.flush()
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-def _hms(s: float) -> str:
-    from khr3hv.scenario import hms
-
-    return hms(s)
-
-
 def run_sweep(
     p: Plan,
     out: str | Path,
@@ -144,20 +95,17 @@ def run_sweep(
 
 
 def _run_locked(p, out, spec_text, threads, backend, address, progress, on_tick):
-    from khr3hv.scenario import Interrupts
-
     prepare_dir(out, p, spec_text or json.dumps(p.spec))
     todo = pending_chunks(out, p)
     done = len(p.episodes) - sum(len(p.chunk(i)) for i in todo)
-    bar = Progress(
-        len(p.episodes), done, stream=sys.stderr if progress else open(os.devnull, "w")
-    )
+    stream = sys.stderr if progress else open(os.devnull, "w")
+    bar = sweep_progress(len(p.episodes), done, stream=stream)
     if todo:
-        bar.update(0, force=True)
+        bar(done, force=True)
 
     def save(i: int, cols: dict) -> None:
         write_parquet(chunk_path(out, i), chunk_table(p, cols))
-        bar.update(len(cols["point_id"]))
+        bar(bar.done + len(cols["point_id"]))
         Interrupts.check_current()  # a signal a library swallowed stops here
 
     try:
@@ -169,8 +117,11 @@ def _run_locked(p, out, spec_text, threads, backend, address, progress, on_tick)
             _run_ray(p, todo, threads, address, save)
         else:
             raise SpecError(f"backend = {backend!r}: allowed: ['local', 'ray']")
-    finally:
+    except BaseException:
         bar.close()
+        raise
+    if todo:
+        bar.finish()
     Interrupts.check_current()
     return {**finish(out, p), "ran": len(p.episodes) - done}
 
@@ -186,8 +137,6 @@ def _run_ray(p: Plan, todo: list[int], threads: int, address, save) -> None:
     if started:
         kw = {} if address else {"_node_ip_address": "127.0.0.1"}  # loopback only
         ray.init(address=address, include_dashboard=False, log_to_driver=False, **kw)
-        from khr3hv.scenario import Interrupts
-
         Interrupts.reinstall_current()  # ray.init sets its own SIGTERM handler
     try:
         total = int(ray.cluster_resources().get("CPU", 1))
