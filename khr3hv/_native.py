@@ -1,5 +1,6 @@
 """Finds and registers the compiled khr3hv.flexiforce plugin, once."""
 
+import ctypes
 import functools
 import importlib.machinery
 from pathlib import Path
@@ -24,3 +25,33 @@ def plugin_library() -> Path:
         )
     mujoco.mj_loadPluginLibrary(str(path))
     return path
+
+
+@functools.cache
+def _lib() -> ctypes.CDLL:
+    return ctypes.CDLL(str(plugin_library()))
+
+
+@functools.cache
+def plugin_keys() -> dict[str, tuple[float, bool, int]]:
+    """The plugin's numeric config keys: name -> (default, 0 allowed,
+    circuit index or -1 for any), from its own table."""
+    lib = _lib()
+    lib.khr3hv_flexiforce_key.restype = ctypes.c_char_p
+    out = {}
+    for i in range(lib.khr3hv_flexiforce_nkey()):
+        d, inc, c = ctypes.c_double(), ctypes.c_int(), ctypes.c_int()
+        key = lib.khr3hv_flexiforce_key(
+            i, ctypes.byref(d), ctypes.byref(inc), ctypes.byref(c)
+        )
+        out[key.decode()] = (d.value, bool(inc.value), c.value)
+    return out
+
+
+@functools.cache
+def plugin_limits() -> tuple[float, float, float]:
+    """(F_REF [N], OMEGA_MAX [rad/s], ZETA_MIN): the plugin's limits on the
+    film dynamics."""
+    vals = [ctypes.c_double() for _ in range(3)]
+    _lib().khr3hv_flexiforce_limits(*(ctypes.byref(v) for v in vals))
+    return tuple(v.value for v in vals)

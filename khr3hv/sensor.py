@@ -16,22 +16,29 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from khr3hv._native import PLUGIN_NAME
+from khr3hv._native import PLUGIN_NAME, plugin_keys, plugin_limits
 
 # Order of the plugin's outputs in sensordata.
 OUTPUTS = ("f_press", "z", "sigma", "R", "V_sensor", "V_out", "saturated")
 OUTPUT_UNITS = ("N", "m", "Pa", "Ohm", "V", "V", "1")
 NOUT = len(OUTPUTS)
 CIRCUITS = ("divider", "inverting")
-_CIRCUIT_KEYS = {"divider": ("supply", "rm"), "inverting": ("vt", "rf")}
 
 # Limits on eq. (1) that keep the plugin's integrator cheap, checked at F_REF
-# (the stiffest, least damped point of any load up to it); the plugin checks
-# the same numbers. A faster film needs sub-steps below 1 ns at a 1 ms step; a
-# less damped one rings for thousands of periods after each load change.
-F_REF = 100.0  # [N]
-OMEGA_MAX = 1e8  # natural frequency at F_REF [rad/s]
-ZETA_MIN = 0.002  # damping ratio at F_REF
+# (the stiffest, least damped point of any load up to it), read from the
+# plugin, which checks them too. A faster film needs sub-steps below 1 ns at
+# a 1 ms step; a less damped one rings for thousands of periods after each
+# load change. F_REF [N], OMEGA_MAX: natural frequency at F_REF [rad/s],
+# ZETA_MIN: damping ratio at F_REF.
+F_REF, OMEGA_MAX, ZETA_MIN = plugin_limits()
+# The plugin's keys: name -> (default, 0 allowed, circuit). SensorParams'
+# defaults are these (the plugin uses them for a key left out of the MJCF).
+_KEYS = plugin_keys()
+_DEFAULT = {k: v[0] for k, v in _KEYS.items()}
+# the keys that only one readout circuit has
+_CIRCUIT_KEYS = {
+    c: tuple(k for k, v in _KEYS.items() if v[2] == i) for i, c in enumerate(CIRCUITS)
+}
 
 
 def stiffness_at(ks: float, kn: float, force: float) -> float:
@@ -51,25 +58,43 @@ def stiffness_at(ks: float, kn: float, force: float) -> float:
 @dataclass(kw_only=True, frozen=True)
 class SensorParams:
     """Config of one `khr3hv.flexiforce` sensor. Defaults: an A201 in the
-    KHR-3HV foot; the reason for each number is in docs/sensor.md."""
+    KHR-3HV foot, the plugin's own (its key table in flexiforce.c); the
+    reason for each number is in docs/sensor.md."""
 
-    ms: float = 2.0e-5  # seismic mass [kg]: the active disc's mass
-    bs: float = 20.0  # damping [N s/m]: damping ratio ~0.7
-    ks: float = 1.0e7  # linear stiffness [N/m]: ~2 um at 20 N
-    kn: float = 5.0e17  # cubic stiffness [N/m^3]: ~20 % of the force at 20 N
-    young: float = 4.0e9  # Young's modulus [Pa]: PET, 3.2-5.0 GPa
-    length: float = 9.53e-3  # L [m]: A201 sensing diameter
-    width: float = 14.0e-3  # W [m]: A201 width
-    height: float = 0.203e-3  # H [m]: A201 thickness
-    pi: float = 1.6e-6  # piezoresistive coefficient [1/Pa]: R falls 70 % at 20 N
-    r0: float = 1.0e6  # stress-free resistance [Ohm]: datasheet "> 1 MOhm"
-    rmin: float = 1.0e3  # resistance floor [Ohm]: saturation below it
-    current: float = 1.0e-6  # drive current I [A]: V_sensor = 1 V unloaded
-    circuit: str = "divider"  # readout: "divider" or "inverting"
-    supply: float = 5.0  # divider supply [V]: Arduino 5 V
-    rm: float = 1.0e5  # divider measuring resistor [Ohm]
-    vt: float = 0.5  # inverting drive voltage magnitude [V]: Tekscan 0.25-1.25 V
-    rf: float = 1.0e4  # inverting feedback resistor [Ohm]: Tekscan 1k-100k
+    # seismic mass [kg]: the active disc's mass
+    ms: float = _DEFAULT["ms"]
+    # damping [N s/m]: damping ratio ~0.7
+    bs: float = _DEFAULT["bs"]
+    # linear stiffness [N/m]: ~2 um at 20 N
+    ks: float = _DEFAULT["ks"]
+    # cubic stiffness [N/m^3]: ~20 % of the force at 20 N
+    kn: float = _DEFAULT["kn"]
+    # Young's modulus [Pa]: PET, 3.2-5.0 GPa
+    young: float = _DEFAULT["young"]
+    # L [m]: A201 sensing diameter
+    length: float = _DEFAULT["length"]
+    # W [m]: A201 width
+    width: float = _DEFAULT["width"]
+    # H [m]: A201 thickness
+    height: float = _DEFAULT["height"]
+    # piezoresistive coefficient [1/Pa]: R falls 70 % at 20 N
+    pi: float = _DEFAULT["pi"]
+    # stress-free resistance [Ohm]: datasheet "> 1 MOhm"
+    r0: float = _DEFAULT["r0"]
+    # resistance floor [Ohm]: saturation below it
+    rmin: float = _DEFAULT["rmin"]
+    # drive current I [A]: V_sensor = 1 V unloaded
+    current: float = _DEFAULT["current"]
+    # readout: "divider" or "inverting"
+    circuit: str = "divider"
+    # divider supply [V]: Arduino 5 V
+    supply: float = _DEFAULT["supply"]
+    # divider measuring resistor [Ohm]
+    rm: float = _DEFAULT["rm"]
+    # inverting drive voltage magnitude [V]: Tekscan 0.25-1.25 V
+    vt: float = _DEFAULT["vt"]
+    # inverting feedback resistor [Ohm]: Tekscan 1k-100k
+    rf: float = _DEFAULT["rf"]
 
     def __post_init__(self) -> None:
         if self.circuit not in CIRCUITS:
@@ -82,7 +107,7 @@ class SensorParams:
             x = getattr(self, f.name)
             if isinstance(x, bool) or not isinstance(x, int | float):
                 raise ValueError(f"sensor field {f.name!r} must be a number, got {x!r}")
-            zero_ok = f.name in ("bs", "kn", "pi")
+            zero_ok = _KEYS[f.name][1]
             rng = "[0, inf)" if zero_ok else "(0, inf)"
             if not math.isfinite(x) or (x < 0 if zero_ok else x <= 0):
                 raise ValueError(

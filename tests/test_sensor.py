@@ -1,5 +1,6 @@
 """The khr3hv.flexiforce plugin against independent oracles."""
 
+import dataclasses
 import math
 import sys
 import time
@@ -281,6 +282,25 @@ def test_inverting_circuit():
     params = sensor.preset("a201-khr3hv-inverting")
     out = run(block_spec(params=params).compile(), 600)[0][-1]
     assert out[FF("V_out")] == pytest.approx(params.vt * params.rf / out[FF("R")])
+
+
+def test_sensor_params_are_the_plugin_keys():
+    """SensorParams' numeric fields are the plugin's keys, defaults and zero
+    rule read from its table: a key added in C appears in Python."""
+    from khr3hv._native import plugin_keys
+
+    keys = plugin_keys()
+    fields = {f.name: f.default for f in dataclasses.fields(sensor.SensorParams)}
+    assert set(fields) == {*keys, "circuit"}
+    for k, (default, zero_ok, _) in keys.items():
+        assert fields[k] == default > 0
+        if zero_ok and k != "bs":  # bs = 0 fails the damping ratio instead
+            assert getattr(sensor.SensorParams(**{k: 0.0}), k) == 0.0
+        elif not zero_ok:
+            with pytest.raises(ValueError, match=rf"'{k}' = 0.0 is out of range"):
+                sensor.SensorParams(**{k: 0.0})
+    assert {k for k, v in keys.items() if v[1]} == {"bs", "kn", "pi"}
+    assert (sensor.F_REF, sensor.OMEGA_MAX, sensor.ZETA_MIN) == (100.0, 1e8, 0.002)
 
 
 def test_plugin_defaults_equal_python_defaults():

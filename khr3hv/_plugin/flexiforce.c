@@ -82,14 +82,35 @@ static const char* config_value(const mjModel* m, int instance,
 }
 
 // Limits on eq. (1) that keep `integrate` cheap, checked at F_REF (the
-// stiffest and least damped point of any load up to it); khr3hv.sensor has
-// the same numbers. A faster film needs sub-steps below 1 ns at a 1 ms
+// stiffest and least damped point of any load up to it); khr3hv.sensor
+// reads them (khr3hv_flexiforce_limits). A faster film needs sub-steps below 1 ns at a 1 ms
 // step; a less damped one rings for thousands of periods after each load
 // change (V_out dips below its unloaded value) and every period has to be
 // resolved.
 #define F_REF 100.0      // [N]
 #define OMEGA_MAX 1e8    // natural frequency at F_REF [rad/s]
 #define ZETA_MIN 0.002   // damping ratio at F_REF
+
+// The key table and the limits for khr3hv.sensor, which reads its defaults
+// and ranges from here (ctypes), so each number is written once. Key i: its
+// name, default, whether 0 is allowed, and its circuit (-1: any).
+int khr3hv_flexiforce_nkey(void) { return NKEY; }
+
+const char* khr3hv_flexiforce_key(int i, double* def, int* lo_inclusive,
+                                  int* circuit) {
+  if (i < 0 || i >= NKEY) return NULL;
+  *def = kKeys[i].def;
+  *lo_inclusive = kKeys[i].lo_inclusive;
+  *circuit = kKeys[i].circuit;
+  return kKeys[i].key;
+}
+
+void khr3hv_flexiforce_limits(double* f_ref, double* omega_max,
+                              double* zeta_min) {
+  *f_ref = F_REF;
+  *omega_max = OMEGA_MAX;
+  *zeta_min = ZETA_MIN;
+}
 
 // the stiffness ks + 3 kn z^2 at the static deflection under force f:
 // Newton on ks z + kn z^3 = f from above (monotone, exact for kn = 0)
