@@ -10,15 +10,20 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import os
 import sys
+from pathlib import Path
 
 # modules that provide subcommands
 COMMANDS: tuple[str, ...] = (
     "khr3hv.sweep_cmd",
+    "khr3hv.sweep_plot_cmd",
     "khr3hv.run_cmd",
     "khr3hv.inspect_cmd",
     "khr3hv.view_cmd",
-    "khr3hv.analyzer_cmd",
+    "khr3hv.record_cmd",
+    "khr3hv.analyze_cmd",
+    "khr3hv.fit_cmd",
 )
 
 
@@ -39,6 +44,95 @@ def did_you_mean(word: str, choices) -> str:
     """ " (did you mean 'x'?)" for a near miss among choices, else ""."""
     close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+# -- what a command checks of its input and output files ---------------
+
+
+def check_input(path: str, what: str, expected: str) -> None:
+    """Refuse, with one short line, an input that is a directory or a binary
+    file where a CSV is read (its header would be printed as garbage)."""
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{what} {path!r} is a directory: pass a {expected} file")
+    if p.suffix.lower() != ".csv" and expected != "force/voltage CSV":
+        return  # .npz, .rrd: their readers say what is wrong
+    try:
+        with open(p, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return  # the reader reports it
+    bad = [head.find(b"\0")]
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        if e.start < len(head) - 3:  # not a character cut by the 4096 bytes
+            bad.append(e.start)
+    bad = min((b for b in bad if b >= 0), default=-1)
+    if bad >= 0:
+        hint = (
+            "; a recording is read with `khr3hv inspect`" if head[:3] == b"RRF" else ""
+        )
+        raise ValueError(
+            f"{what} {path!r} is not a text file (byte {bad}): expected a "
+            f"{expected}{hint}"
+        )
+
+
+def check_new(path: str | None, what: str, image: bool = False) -> None:
+    """Refuse, before anything is written, an output file that exists or
+    cannot be created (and for a plot, a suffix matplotlib cannot write)."""
+    if not path:
+        return
+    if "\0" in path:
+        raise ValueError(f"{what} {path!r}: a path must not contain a NUL byte")
+    p = Path(path)
+    if image:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        kinds = sorted(FigureCanvasAgg.get_supported_filetypes())
+        ext = p.suffix.lower().lstrip(".")
+        if ext and ext not in kinds:
+            raise ValueError(
+                f"{what} {path!r}: unknown image type {p.suffix!r}; allowed "
+                f"suffixes: {', '.join('.' + k for k in kinds)}"
+            )
+    try:
+        if p.exists() or p.is_symlink():
+            raise FileExistsError(f"{what} {path!r} already exists; choose a new name")
+        parent = p.parent
+        if not parent.is_dir():
+            why = "is a file" if parent.exists() else "does not exist"
+            raise ValueError(f"{what} {path!r}: directory {str(parent)!r} {why}")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ValueError(
+                f"{what} {path!r}: directory {str(parent)!r} is not writable"
+            )
+    except OSError as e:
+        if isinstance(e, FileExistsError):
+            raise
+        raise ValueError(f"{what} {path!r}: {e.strerror}") from None
+
+
+def write_all(writers, cmd: str) -> int | None:
+    """Run (path, write) in order; on an OSError (or Ctrl-C, re-raised)
+    remove the files written so far (all new: check_new checked) and return the
+    error's exit status."""
+    done = []
+    try:
+        for path, write in writers:
+            write()
+            done.append(path)
+    except BaseException as e:
+        if not isinstance(e, FileExistsError):
+            done.append(path)  # possibly created, empty or partial, by write
+        for d in done:
+            Path(d).unlink(missing_ok=True)
+        if not isinstance(e, OSError):
+            raise
+        where = e.filename or path
+        return error(cmd, f"cannot write {where!r}: {e.strerror or e}; nothing written")
+    return None
 
 
 class Parser(argparse.ArgumentParser):

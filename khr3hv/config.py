@@ -94,10 +94,10 @@ def limit(cls: type, name: str) -> Limit:
     return {f.name: f for f in dataclasses.fields(cls)}[name].metadata["limit"]
 
 
-def _check_limits(obj: Any, base: type) -> None:
-    """Check (and convert) obj's fields that `base` declares with a Limit;
-    errors name them as Class.field."""
-    for f in dataclasses.fields(base):
+def _check_limits(obj: Any) -> None:
+    """Check (and convert) obj's fields that carry a Limit; errors name them
+    as Class.field."""
+    for f in dataclasses.fields(obj):
         lim = f.metadata.get("limit")
         if lim is not None:
             name = f"{type(obj).__name__}.{f.name}"
@@ -125,7 +125,7 @@ class EpisodeFields:
     )
 
     def __post_init__(self) -> None:
-        _check_limits(self, EpisodeFields)
+        _check_limits(self)
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -155,10 +155,6 @@ class RunConfig(EpisodeFields):
     """[run]: the episode fields and the episode's seed."""
 
     seed: int = _field(0, Limit(int, 0, help="episode seed"))
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        _check_limits(self, RunConfig)
 
 
 def check_ticks(duration: float, period: float, name: str = "duration") -> None:
@@ -206,7 +202,7 @@ class ScenarioConfig:
     terrain: TerrainConfig
     sensor: SensorConfig
     controller: ControllerConfig
-    adc: Any  # mcu.ADCConfig
+    adc: ADCConfig
     run: RunConfig
 
     def episode_config(self) -> EpisodeConfig:
@@ -256,7 +252,6 @@ def episode_fields(obj: Any) -> dict:
 def section_fields(section: str) -> list[str]:
     """The fields a section's table accepts, in a stable order."""
     from khr3hv import controllers, sensor, terrains
-    from khr3hv.mcu import ADCConfig
 
     if section == "terrain":
         names = set()
@@ -541,9 +536,8 @@ def _controller(c: dict, name_of: _Names) -> ControllerConfig:
     return ControllerConfig(name=name, params=_dataclass(cls, c, "controller", name_of))
 
 
-def _adc(a: dict, name_of: _Names):
+def _adc(a: dict, name_of: _Names) -> ADCConfig:
     from khr3hv import terrains
-    from khr3hv.mcu import ADCConfig
 
     adc = _dataclass(ADCConfig, a, "adc", name_of)
     dt = terrains.DESIGN_TIMESTEP  # the model's physics step

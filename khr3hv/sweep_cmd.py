@@ -1,5 +1,5 @@
-"""`khr3hv sweep SPEC --out DIR` and `khr3hv sweep-plot DIR`: the command
-line over khr3hv.sweep (plan, run, store, summarise) and khr3hv.sweep_plot."""
+"""`khr3hv sweep SPEC --out DIR`: the command line over khr3hv.sweep (plan,
+execute, store, summary)."""
 
 from __future__ import annotations
 
@@ -35,24 +35,6 @@ def register(subparsers) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
-
-    q = subparsers.add_parser(
-        "sweep-plot",
-        help="heatmaps of a sweep's summary (success rate, speed, ...)",
-        description="Draw heatmaps of DIR/summary.parquet into DIR/plots.",
-    )
-    q.add_argument("dir", metavar="DIR")
-    q.add_argument("--x", default=None, help="swept field on the x axis")
-    q.add_argument("--y", default=None, help="swept field on the y axis")
-    q.add_argument(
-        "--metrics",
-        default="success_rate,speed_mean_mps",
-        help="comma-separated summary columns",
-    )
-    q.add_argument(
-        "--force", action="store_true", help="replace existing plots in DIR/plots"
-    )
-    q.set_defaults(func=_cmd_plot)
 
 
 def _cmd_sweep(args) -> int:
@@ -111,24 +93,4 @@ def _sweep(args) -> int:
         f"{len(p.episodes)} episodes ({res['ran']} run now), {len(p.points)} "
         f"points -> {args.out}"
     )
-    return 0
-
-
-def _cmd_plot(args) -> int:
-    from khr3hv.sweep_plot import plot
-
-    try:
-        files = plot(
-            args.dir,
-            x=args.x,
-            y=args.y,
-            metrics=[m for m in args.metrics.split(",") if m],
-            force=args.force,
-        )
-    except (sweep.SpecError, FileNotFoundError) as e:
-        return error("sweep-plot", str(e))
-    except OSError as e:
-        return cannot_write("sweep-plot", f"{args.dir!r}/plots", e)
-    for f in files:
-        print(f)
     return 0

@@ -108,3 +108,20 @@ def test_no_private_name_imported_across_modules():
             elif private_module and not inside and owner != "khr3hv._native":
                 bad.append(f"{m} imports private module {owner}")
     assert bad == []
+
+
+def test_one_module_per_command():
+    """`khr3hv CMD` is registered by khr3hv/CMD_cmd.py and by no other."""
+    import argparse
+    import importlib
+
+    from khr3hv import cli
+
+    for name in cli.COMMANDS:
+        parser = argparse.ArgumentParser()
+        sub = parser.add_subparsers()
+        importlib.import_module(name).register(sub)
+        cmd = name.removeprefix("khr3hv.").removesuffix("_cmd").replace("_", "-")
+        assert list(sub.choices) == [cmd], name
+    files = {f.stem for f in (REPO / "khr3hv").glob("*_cmd.py")}
+    assert {n.removeprefix("khr3hv.") for n in cli.COMMANDS} == files

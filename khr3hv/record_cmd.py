@@ -1,0 +1,108 @@
+"""`khr3hv record`: the Arduino analyzer's serial stream into a new CSV
+(docs/analyzer.md)."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from khr3hv.cli import check_new, did_you_mean, error
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "record",
+        help="record the Arduino analyzer's serial stream to a new CSV",
+        description="Read firmware/analyzer's CSV stream from a serial port into "
+        "a new file (flushed per line, never overwritten). Malformed lines are "
+        "counted and skipped; a vanished port ends the recording, keeping the data.",
+    )
+    p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyACM0")
+    p.add_argument("--baud", type=int, default=115200, help="default 115200")
+    p.add_argument("--out", required=True, help="new CSV file to write")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument(
+        "--rerun",
+        metavar="TARGET",
+        help="stream V_L, V_R live into Rerun: 'spawn' (open a viewer), "
+        "'connect' (a running viewer) or a new FILE.rrd",
+    )
+    p.set_defaults(func=handle)
+
+
+def _rerun_sink(target: str):
+    import rerun as rr
+
+    rec = rr.RecordingStream("khr3hv_record")
+    if target == "spawn":
+        rec.spawn()
+    elif target == "connect":
+        rec.connect_grpc()
+    elif target.endswith(".rrd"):
+        check_new(target, "Rerun file")
+        rec.save(target)
+    else:
+        hint = did_you_mean(target, ("spawn", "connect"))
+        raise ValueError(
+            f"--rerun {target!r}{hint}: allowed 'spawn', 'connect', FILE.rrd"
+        )
+
+    def on_row(t: float, vl: float, vr: float) -> None:
+        rec.set_time("time", duration=t)
+        rec.log("analyzer/V_L", rr.Scalars(vl))
+        rec.log("analyzer/V_R", rr.Scalars(vr))
+
+    return rec, on_row
+
+
+def handle(args) -> int:
+    from khr3hv import analyzer
+
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and args.duration > 0
+    ):
+        return error("record", f"--duration = {args.duration}: must be > 0 s")
+    try:
+        check_new(args.out, "output file")
+        rec, on_row = _rerun_sink(args.rerun) if args.rerun else (None, None)
+        print(
+            f"recording {args.port} at {args.baud} baud into {args.out} "
+            "(Ctrl-C to stop)",
+            file=sys.stderr,
+        )
+        stats = analyzer.RecordStats()
+        try:
+            analyzer.record(
+                args.port,
+                args.out,
+                baud=args.baud,
+                duration=args.duration,
+                on_row=on_row,
+                stats=stats,
+            )
+        except KeyboardInterrupt:
+            stats.error = None
+            print("stopped", file=sys.stderr)
+        finally:
+            if rec is not None:
+                rec.flush()
+        # the file is the truth: an interrupt can fall between a row's write
+        # and its count
+        stats.rows = analyzer.count_rows(args.out)
+    except (OSError, ValueError) as e:
+        return error("record", str(e))
+    print(
+        f"{stats.rows} rows written to {args.out}; {stats.malformed} malformed "
+        "lines skipped",
+        file=sys.stderr,
+    )
+    for ex in stats.examples:
+        print(f"  malformed: {ex!r}", file=sys.stderr)
+    if stats.disconnected:
+        print(
+            f"khr3hv record: error: {stats.error}; the {stats.rows} rows so far "
+            "are kept",
+            file=sys.stderr,
+        )
+        return 1
+    return 0

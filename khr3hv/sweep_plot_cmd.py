@@ -1,0 +1,47 @@
+"""`khr3hv sweep-plot DIR`: heatmaps of a finished sweep's summary
+(khr3hv.sweep_plot)."""
+
+from __future__ import annotations
+
+from khr3hv import sweep
+from khr3hv.cli import cannot_write, error
+
+
+def register(subparsers) -> None:
+    q = subparsers.add_parser(
+        "sweep-plot",
+        help="heatmaps of a sweep's summary (success rate, speed, ...)",
+        description="Draw heatmaps of DIR/summary.parquet into DIR/plots.",
+    )
+    q.add_argument("dir", metavar="DIR")
+    q.add_argument("--x", default=None, help="swept field on the x axis")
+    q.add_argument("--y", default=None, help="swept field on the y axis")
+    q.add_argument(
+        "--metrics",
+        default="success_rate,speed_mean_mps",
+        help="comma-separated summary columns",
+    )
+    q.add_argument(
+        "--force", action="store_true", help="replace existing plots in DIR/plots"
+    )
+    q.set_defaults(func=handle)
+
+
+def handle(args) -> int:
+    from khr3hv.sweep_plot import plot
+
+    try:
+        files = plot(
+            args.dir,
+            x=args.x,
+            y=args.y,
+            metrics=[m for m in args.metrics.split(",") if m],
+            force=args.force,
+        )
+    except (sweep.SpecError, FileNotFoundError) as e:
+        return error("sweep-plot", str(e))
+    except OSError as e:
+        return cannot_write("sweep-plot", f"{args.dir!r}/plots", e)
+    for f in files:
+        print(f)
+    return 0
