@@ -7,7 +7,7 @@ import argparse
 import os
 import sys
 
-from khr3hv.cli import did_you_mean, error
+from khr3hv.cli import error
 
 ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
 POLICIES = ("table2", "open-loop", "random")
@@ -64,16 +64,14 @@ def handler(args: argparse.Namespace) -> int:
     if problem:
         print(f"khr3hv view: error: {problem}", file=sys.stderr)
         return 2
-    from khr3hv import envs, terrains
+    from khr3hv import config
 
-    if not args.terrain.endswith(".toml") and args.terrain not in terrains.PRESETS:
-        print(
-            f"khr3hv view: error: --terrain = {args.terrain!r} is unknown"
-            f"{did_you_mean(args.terrain, terrains.names())}: must be a .toml file "
-            f"or one of {terrains.names()}",
-            file=sys.stderr,
-        )
-        return 2
+    try:  # named as the option, before dm_control and a window are set up
+        config.load({}, {"terrain": args.terrain}, labels={"terrain": "--terrain"})
+    except config.ConfigError as e:
+        return error("view", str(e))
+    from khr3hv import envs
+
     try:
         env = envs.load(
             args.env, terrain=args.terrain, seed=args.seed, duration=args.duration
