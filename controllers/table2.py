@@ -43,9 +43,11 @@ class Table2Config(GaitConfig):
     probe_speed: float = 0.03  # [m/s]
 
     def __post_init__(self) -> None:
+        # first: the generic check below would call it a number >= 0
+        v = self.v_ref
+        if isinstance(v, bool) or not (isinstance(v, int | float) and 0 < v < 5):
+            raise ValueError(f"v_ref = {v!r}: must be in (0, 5) V")
         super().__post_init__()
-        if not 0 < self.v_ref < 5:
-            raise ValueError(f"v_ref = {self.v_ref!r}: must be in (0, 5) V")
         if not (isinstance(self.gate_samples, int) and 1 <= self.gate_samples <= 100):
             raise ValueError(
                 f"gate_samples = {self.gate_samples!r}: must be an integer in [1, 100]"

@@ -35,6 +35,7 @@ PADS = ("single", "quad")
 # a section given as a string names this field of it: terrain = "smooth-hard"
 SHORTHAND = {"terrain": "preset", "sensor": "preset", "controller": "name"}
 DEFAULT_CONTROLLER = "table2"
+SEED_MAX = 2**31 - 1
 
 
 class ConfigError(ValueError):
@@ -58,7 +59,9 @@ class Limit:
         if self.kind is bool:
             return "true or false"
         if self.kind is int:
-            return f"an integer >= {self.lo}"
+            if self.hi is None:
+                return f"an integer >= {self.lo}"
+            return f"an integer in [{self.lo}, {self.hi}]"
         top = "pi" if self.hi == math.pi else f"{self.hi:g}"
         return f"in {'(' if self.lo_open else '['}{self.lo:g}, {top}] {self.unit}"
 
@@ -75,7 +78,7 @@ class Limit:
         if self.kind is int:
             if not isinstance(value, numbers.Integral):
                 raise bad
-            if value < self.lo:
+            if value < self.lo or (self.hi is not None and value > self.hi):
                 raise out
             return int(value)
         v = float(value)
@@ -154,7 +157,8 @@ class EpisodeConfig(EpisodeFields):
 class RunConfig(EpisodeFields):
     """[run]: the episode fields and the episode's seed."""
 
-    seed: int = _field(0, Limit(int, 0, help="episode seed"))
+    # numpy's and Parquet's integers hold it, and a sweep's seeds s + j too
+    seed: int = _field(0, Limit(int, 0, SEED_MAX, help="episode seed"))
 
 
 def check_ticks(duration: float, period: float, name: str = "duration") -> None:
@@ -288,8 +292,11 @@ class _Names:
     """How an error names a field: its override's own label (a flag, a swept
     field with its point), else where it is in the file."""
 
-    def __init__(self, where: str, table: str, labels: Mapping[str, str]):
+    def __init__(
+        self, where: str, table: str, labels: Mapping[str, str], override_dir: str
+    ):
         self.where, self.table, self.labels = where, table, labels
+        self.override_dir = override_dir
 
     def __call__(self, section: str, field: str | None = None) -> str:
         for key in (f"{section}.{field}", section) if field else (section,):
@@ -300,9 +307,10 @@ class _Names:
         return f"{self.where}[{self.table}{section}] {field}"
 
     def base_dir(self, section: str, field: str, base_dir: str) -> str:
-        """Paths given as overrides are relative to the working directory."""
+        """Where a relative file named by this field is: override_dir for an
+        override (the working directory for a flag), else base_dir."""
         overridden = f"{section}.{field}" in self.labels or section in self.labels
-        return "" if overridden else base_dir
+        return self.override_dir if overridden else base_dir
 
 
 def merge(tables: Mapping, overrides: Mapping[str, Any]) -> dict:
@@ -330,18 +338,20 @@ def load(
     where: str = "",
     table: str = "",
     base_dir: str | Path = "",
+    override_dir: str | Path = "",
     allow_name: bool = True,
 ) -> ScenarioConfig:
     """The ScenarioConfig of `tables` (a scenario file's, a sweep's base)
     with `overrides` ({"run.duration": 5.0, "terrain": "smooth-soft", ...})
     applied. Errors are ConfigErrors naming the field: as labels[path] for an
     overridden one, else as `where`[`table`section] field; relative files
-    are looked up in base_dir (overrides' in the working directory)."""
+    are looked up in base_dir, those that overrides name in override_dir
+    (default: the working directory, as for a command-line option)."""
     overrides = dict(overrides or {})
     labels = {p: labels.get(p, p) if labels else p for p in overrides} | dict(
         labels or {}
     )
-    name_of = _Names(where, table, labels)
+    name_of = _Names(where, table, labels, str(override_dir))
     d = merge(tables or {}, overrides)
     allowed = (*(("name",) if allow_name else ()), *SECTIONS)
     extra = sorted(set(d) - set(allowed))

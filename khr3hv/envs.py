@@ -213,6 +213,10 @@ class Walk(control.Task):
         self.next_seed = int(seed)
         self.episode_seed: int | None = None
         self.mcu = MCU(config.adc, nsim=1, nchannel=2, seed=0)
+        self.period = config.adc.period
+        # a tick count, not time / period (whose float quotient may round up)
+        self.step_limit = round(config.duration / config.adc.period)
+        self.ticks = 0
         self.fell = False
         self._terrain = None  # metadata of the terrain in the model
 
@@ -264,6 +268,7 @@ class Walk(control.Task):
         self.mcu.seeds = [s]
         self.mcu.reset()
         self.fell = self.fell_now = False
+        self.ticks = 0
         self.x = self.x_prev = None
         self._sampled = False
 
@@ -314,6 +319,7 @@ class Walk(control.Task):
         self.x_prev = self.x
 
     def after_step(self, physics) -> None:
+        self.ticks += 1
         self._sampled = False
         self._sample(physics)
         d = physics.data.ptr
@@ -330,8 +336,13 @@ class Walk(control.Task):
         return float(r)
 
     def get_termination(self, physics):
+        """0 at a fall (terminate_on_fall) or an unstable state, also on the
+        last tick; 1 (truncation) at the time limit; else None. The task
+        keeps the limit: dm_control's is checked before the termination."""
         if physics.diverged or (self.fell and self.config.terminate_on_fall):
             return 0.0
+        if self.ticks >= self.step_limit:
+            return 1.0
         return None
 
     def get_observation(self, physics):
@@ -372,19 +383,15 @@ class WalkEnv(control.Environment):
     the robot asks of it (control period, fell, torso position)."""
 
     def __init__(self, physics: WalkPhysics, task: Walk):
-        period = task.config.adc.period
-        nstep = round(period / physics.model.opt.timestep)
-        self.step_limit = round(task.config.duration / period)
-        # half a tick short: dm_control divides time_limit by the tick, and a
-        # quotient a rounding above step_limit would run one tick more
-        super().__init__(
-            physics,
-            task,
-            time_limit=(self.step_limit - 0.5) * period,
-            n_sub_steps=nstep,
-            legacy_step=False,
-        )
+        nstep = round(task.period / physics.model.opt.timestep)
+        # no time limit here: the task ends the episode at its step_limit
+        super().__init__(physics, task, n_sub_steps=nstep, legacy_step=False)
         self.control_period = nstep * physics.model.opt.timestep
+
+    @property
+    def step_limit(self) -> int:
+        """Control ticks in an episode (duration / control period)."""
+        return self.task.step_limit
 
     @property
     def config(self) -> WalkConfig:

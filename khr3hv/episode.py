@@ -194,8 +194,8 @@ def run(
     `diverged`, is no longer stepped, and keeps its metrics up to then; one that
     warns otherwise (e.g. contact buffer full) is marked `warned`.
 
-    Each seed must be an integer >= 0 and duration a whole number of control
-    periods (adc.period): else ValueError naming the field.
+    Each seed must be an integer in [0, 2**31 - 1] and duration a whole
+    number of control periods (adc.period): else ValueError naming the field.
     """
     config = config or EpisodeConfig()
     seeds = _check(seeds)

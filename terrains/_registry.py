@@ -95,8 +95,9 @@ def from_table(d: dict, *, where: str = "terrain", base_dir: str = "") -> Terrai
         d["friction"] = (float(d["friction"]), *base.friction[1:])
     fields = {**base.metadata(), **d}
     fields.pop("effective_plate_mass", None)
-    if base.kind == "heightmap":
-        fields.setdefault("base_dir", base_dir)
+    if base.kind == "heightmap" and "path" in d:
+        fields["base_dir"] = base_dir  # the override's path: ours to resolve
+    # else the base's metadata gives its path resolved already
     return from_dict(fields, where=where)
 
 

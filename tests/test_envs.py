@@ -224,16 +224,20 @@ def test_replays_episode_run_trajectory():
     np.testing.assert_array_equal(np.array(acts), np.array(ctrls))
 
 
+def _tipping_action(e):
+    """Hips fully back and knees straight: the robot tips over."""
+    lo = e.action_spec().minimum.copy()
+    act = robot.ctrl_vector(robot.STABLE_CTRL)
+    for s in robot.SIDES:
+        i = robot.ACTUATOR_NAMES.index(f"{s}_hip_pitch")
+        act[i] = lo[i]
+    return act
+
+
 def test_fall_terminates_with_penalty():
     e = envs.load("walk", seed=0, duration=3.0, fall_penalty=5.0, energy_weight=0.0)
     ts = e.reset()
-    lo = e.action_spec().minimum.copy()
-    # hips fully back and knees straight: the robot tips over
-    act = robot.ctrl_vector(robot.STABLE_CTRL)
-    for s in robot.SIDES:
-        act[robot.ACTUATOR_NAMES.index(f"{s}_hip_pitch")] = lo[
-            robot.ACTUATOR_NAMES.index(f"{s}_hip_pitch")
-        ]
+    act = _tipping_action(e)
     rewards = []
     while not ts.last():
         ts = e.step(act)
@@ -243,6 +247,29 @@ def test_fall_terminates_with_penalty():
     assert rewards[-1] < -4.0  # the penalty lands on the fall tick
     assert ts.step_type == dm_env.StepType.LAST
     assert e.step(act).first()
+
+
+def test_a_fall_on_the_last_tick_is_a_termination():
+    """discount 0 whenever the robot falls, the last tick included (the time
+    limit's truncation, discount 1, does not hide it)."""
+    e = envs.load("walk", seed=0, duration=3.0)
+    act = _tipping_action(e)
+    e.reset()
+    n = 0
+    while not e.fell:
+        e.step(act)
+        n += 1
+    short = envs.load("walk", seed=0, duration=n * e.control_period)
+    ts = short.reset()
+    while not ts.last():
+        ts = short.step(act)
+    assert short.fell and short.task.ticks == short.step_limit == n
+    assert ts.discount == 0.0
+    long = envs.load("walk", seed=0, duration=(n - 1) * e.control_period)
+    ts = long.reset()
+    while not ts.last():
+        ts = long.step(act)
+    assert not long.fell and ts.discount == 1.0
 
 
 def test_example_script_runs():

@@ -118,7 +118,7 @@ def test_bad_seed_is_named(seed):
     with pytest.raises(ValueError) as e:
         episode.run(episode.EpisodeConfig(duration=0.05), seeds=[0, seed])
     assert str(e.value).startswith(f"seeds[1] = {seed!r}"), str(e.value)
-    assert "an integer >= 0" in str(e.value)
+    assert "an integer in [0, 2147483647]" in str(e.value)
 
 
 def test_numpy_integer_seeds_and_wide_yaw_accepted():

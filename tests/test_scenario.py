@@ -84,7 +84,7 @@ def test_examples_resolve():
         ("[run]\nduration = -1\n", ["duration", "(0, 3600]"]),
         ("[run]\nduration = 'x'\n", ["duration"]),
         ("[run]\nseed = 1.5\n", ["seed", "integer"]),
-        ("[run]\nseed = -1\n", ["seed", ">= 0"]),
+        ("[run]\nseed = -1\n", ["seed", "[0, 2147483647]"]),
         ("[run]\nvary_terrain_seed = 1\n", ["vary_terrain_seed", "true or false"]),
         ("[run]\nperturb_xy = 1.0\n", ["perturb_xy"]),
         ("terrain = 'nowhere'\n", ["terrain", "nowhere", "smooth-hard"]),
@@ -121,7 +121,7 @@ def test_bad_toml_field_is_named(tmp_path, text, words):
         ({"controller": "pid"}, ["--controller", "pid", "open-loop"]),
         ({"duration": 0.0}, ["--duration", "(0, 3600]"]),
         ({"duration": math.inf}, ["--duration"]),
-        ({"seed": -2}, ["--seed", ">= 0"]),
+        ({"seed": -2}, ["--seed", "[0, 2147483647]"]),
         ({"vref": 5.5}, ["--vref", "(0, 5)"]),
         ({"sensor": "x"}, ["--sensor"]),
         ({"pads": "two"}, ["--pads"]),
@@ -205,3 +205,19 @@ def test_fitted_sensor_toml_is_used(tmp_path):
     (tmp_path / "bad.toml").write_text("[sensor]\npi = -1\n")
     with pytest.raises(ScenarioError, match="'pi'"):
         resolve(sensor=str(tmp_path / "bad.toml"))
+
+
+def test_a_heightmap_file_as_a_preset_keeps_its_image(tmp_path, monkeypatch):
+    """A terrain file used as a preset with fields changed: its image stays
+    where that file put it, from any working directory."""
+    import numpy as np
+
+    d = tmp_path / "sc"
+    d.mkdir()
+    np.save(d / "hm.npy", np.zeros((8, 8)))
+    (d / "hm.toml").write_text('kind = "heightmap"\npath = "hm.npy"\n')
+    (d / "b.toml").write_text('[terrain]\npreset = "hm.toml"\nheight_scale = 0.5\n')
+    monkeypatch.chdir(tmp_path)
+    sc = resolve(load_toml(d / "b.toml"))
+    t = sc.config.terrain
+    assert t.height_scale == 0.5 and t.resolved_path().resolve() == d / "hm.npy"

@@ -743,3 +743,63 @@ def test_ray_sigterm_handler_taken_back(monkeypatch):
         stop.shield()
     assert stop.code == 128 + signal.SIGTERM
     assert signal.getsignal(signal.SIGTERM) is not ray_handler
+
+
+def test_swept_files_are_relative_to_the_spec(tmp_path, monkeypatch):
+    """A terrain or sensor file named in [grid] is the spec's neighbour, as
+    in [base], wherever the sweep is started from."""
+    d = tmp_path / "specs"
+    d.mkdir()
+    write(d, 'preset = "smooth-soft"\ndamping = 321.0\n', "ground.toml")
+    write(d, 'base = "a201-khr3hv"\nr0 = 2.0e6\n', "fit.toml")
+    spec = write(
+        d,
+        "[grid]\nterrain.preset = ['ground.toml', 'smooth-hard']\n"
+        "sensor.preset = ['fit.toml']\n",
+    )
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    write(other, 'preset = "smooth-soft"\ndamping = 5.0\n', "ground.toml")
+    monkeypatch.chdir(other)
+    p = sweep.load_spec(spec)
+    damping = {e.point: e.config.terrain.damping for e in p.episodes}
+    assert damping[0] == 321.0 and damping[1] == 750.0
+    assert all(e.config.sensor.r0 == 2.0e6 for e in p.episodes)
+
+
+def test_hash_covers_nested_preset_files(tmp_path):
+    write(tmp_path, 'preset = "b.toml"\n', "a.toml")
+    write(tmp_path, 'preset = "smooth-soft"\ndamping = 100.0\n', "b.toml")
+    spec = write(tmp_path, "[base.terrain]\npreset = 'a.toml'\n")
+    p = sweep.load_spec(spec)
+    write(tmp_path, 'preset = "smooth-soft"\ndamping = 999.0\n', "b.toml")
+    q = sweep.load_spec(spec)
+    assert p.episodes[0].config.terrain.damping == 100.0
+    assert q.episodes[0].config.terrain.damping == 999.0
+    assert p.sha256 != q.sha256  # so the old chunks are not resumed
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("[grid]\nterrain.stiffness = [-1.0]\n", "Flat.stiffness = -1.0"),
+        ("[grid]\nsensor.pi = [-1.0]\n", "'pi' = -1.0"),
+        (
+            "[base.run]\nduration = 0.05\n[grid]\nadc.period = [0.01, 0.02]\n",
+            "whole number of control periods",
+        ),
+    ],
+)
+def test_an_error_a_swept_value_causes_names_its_point(text, words):
+    with pytest.raises(sweep.SpecError) as e:
+        plan(text)
+    msg = str(e.value)
+    assert words in msg and "(point {" in msg, msg
+
+
+def test_seeds_past_the_limit_refused_before_anything_runs():
+    with pytest.raises(sweep.SpecError, match=r"run\.seed = 2147483647: its 2"):
+        plan("episodes_per_point = 2\n[base.run]\nseed = 2147483647\n")
+    with pytest.raises(sweep.SpecError, match=r"2147483647\]"):
+        plan("[base.run]\nseed = 2147483648\n")
+    assert plan("[base.run]\nseed = 2147483647\n").episodes[0].seed == 2**31 - 1

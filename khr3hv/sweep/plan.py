@@ -159,23 +159,6 @@ def _check_path(where: str, path: str) -> None:
         )
 
 
-def _files(value: Any, base_dir: Path, out: dict) -> None:
-    """The sha256 of every .toml file a spec names (terrain or sensor
-    presets), by the name given: the hash covers the files' content, not
-    where they lie."""
-    if isinstance(value, dict):
-        for v in value.values():
-            _files(v, base_dir, out)
-    elif isinstance(value, list):
-        for v in value:
-            _files(v, base_dir, out)
-    elif isinstance(value, str) and value.endswith(".toml"):
-        f = Path(value)
-        f = f if f.is_absolute() else base_dir / f
-        if f.is_file():
-            out[value] = hashlib.sha256(f.read_bytes()).hexdigest()
-
-
 def _scenario(base: dict, point: dict, base_dir: Path) -> config.ScenarioConfig:
     """The scenario of a point (the base's alone for point {}); errors name
     the field, and the point for a swept one."""
@@ -187,10 +170,13 @@ def _scenario(base: dict, point: dict, base_dir: Path) -> config.ScenarioConfig:
             labels=labels,
             table="base.",
             base_dir=base_dir,
+            override_dir=base_dir,  # a swept file is relative to the spec too
             allow_name=False,
         )
     except config.ConfigError as e:
-        raise SpecError(str(e)) from None
+        msg = str(e)
+        # an error of the base's fields that a swept value caused
+        raise SpecError(msg if _where(point) in msg else msg + _where(point)) from None
 
 
 def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
@@ -251,19 +237,20 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
     if dup:
         raise SpecError(f"field(s) {dup} appear in both grid and random")
 
-    files: dict[str, str] = {}
-    _files([base, grid, ranges], base_dir, files)
     canonical = {
         "format": FORMAT,
         "episodes_per_point": per,
         "chunk_size": chunk,
         "base": copy.deepcopy(base),
-        "files": files,
         "grid": grid,
         "random": {"n": n_random, "seed": rseed, "ranges": ranges},
     }
-    text = json.dumps(canonical, sort_keys=True, separators=(",", ":"))
-    sha = hashlib.sha256(text.encode()).hexdigest()
+    # the hash covers the spec and what each point resolves to: the content
+    # of the terrain and sensor files it names (however nested), not where
+    # they lie
+    sha = hashlib.sha256(
+        json.dumps(canonical, sort_keys=True, separators=(",", ":")).encode()
+    )
 
     # sized from the axis lengths first: the product itself can outgrow memory
     npoints = math.prod(len(v) for _, v in grid) * (n_random if ranges else 1)
@@ -288,14 +275,21 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
     for i, c in enumerate(combos):
         sc = _scenario(base, c, base_dir)
         cfg = sc.episode_config()
+        sha.update(repr(cfg).encode())
         durations.append(cfg.duration)
         key = _batch_key(cfg)
         s0 = sc.run.seed  # a point's episodes: seeds s0, s0 + 1, ...
+        if s0 + per - 1 > config.SEED_MAX:
+            raise SpecError(
+                f"run.seed{_where(c)} = {s0}: its {per} episodes' seeds "
+                f"would pass {config.SEED_MAX}; must be <= "
+                f"{config.SEED_MAX - per + 1} with episodes_per_point = {per}"
+            )
         episodes += [Episode(i, j, s0 + j, cfg, key) for j in range(per)]
     # configs that can share a Batch run next to each other
     order = {k: n for n, k in enumerate(dict.fromkeys(e.key for e in episodes))}
     episodes.sort(key=lambda e: (order[e.key], e.point, e.index))
-    return Plan(canonical, sha, paths, combos, episodes, chunk, durations)
+    return Plan(canonical, sha.hexdigest(), paths, combos, episodes, chunk, durations)
 
 
 def _where(point: dict) -> str:
