@@ -49,6 +49,19 @@ def plugin_keys() -> dict[str, tuple[float, bool, int]]:
 
 
 @functools.cache
+def plugin_circuits() -> tuple[str, ...]:
+    """The readout circuits' names, in the plugin's order (the first is its
+    default)."""
+    f = _lib().khr3hv_flexiforce_circuit
+    f.restype = ctypes.c_char_p
+    names, i = [], 0
+    while (name := f(i)) is not None:
+        names.append(name.decode())
+        i += 1
+    return tuple(names)
+
+
+@functools.cache
 def plugin_limits() -> tuple[float, float, float]:
     """(F_REF [N], OMEGA_MAX [rad/s], ZETA_MIN): the plugin's limits on the
     film dynamics."""

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from khr3hv._native import PLUGIN_NAME, plugin_keys, plugin_limits
+from khr3hv._native import PLUGIN_NAME, plugin_circuits, plugin_keys, plugin_limits
 
 # Order of the plugin's outputs in sensordata.
 OUTPUTS = ("f_press", "z", "sigma", "R", "V_sensor", "V_out", "saturated")
 OUTPUT_UNITS = ("N", "m", "Pa", "Ohm", "V", "V", "1")
 NOUT = len(OUTPUTS)
-CIRCUITS = ("divider", "inverting")
+CIRCUITS = plugin_circuits()  # ("divider", "inverting"), from the plugin
 
 # Limits on eq. (1) that keep the plugin's integrator cheap, checked at F_REF
 # (the stiffest, least damped point of any load up to it), read from the
@@ -86,7 +86,7 @@ class SensorParams:
     # drive current I [A]: V_sensor = 1 V unloaded
     current: float = _DEFAULT["current"]
     # readout: "divider" or "inverting"
-    circuit: str = "divider"
+    circuit: str = CIRCUITS[0]
     # divider supply [V]: Arduino 5 V
     supply: float = _DEFAULT["supply"]
     # divider measuring resistor [Ohm]

@@ -301,6 +301,9 @@ def test_sensor_params_are_the_plugin_keys():
                 sensor.SensorParams(**{k: 0.0})
     assert {k for k, v in keys.items() if v[1]} == {"bs", "kn", "pi"}
     assert (sensor.F_REF, sensor.OMEGA_MAX, sensor.ZETA_MIN) == (100.0, 1e8, 0.002)
+    assert sensor.CIRCUITS == ("divider", "inverting")
+    assert fields["circuit"] == sensor.CIRCUITS[0]
+    assert {k for k, v in keys.items() if v[2] >= 0} == {"supply", "rm", "vt", "rf"}
 
 
 def test_plugin_defaults_equal_python_defaults():

@@ -67,6 +67,7 @@ static const KeySpec kKeys[] = {
 static const char* kAttributes[NKEY + 1];
 
 static const char* kCircuitNames[] = {"divider", "inverting"};
+#define NCIRCUIT ((int)(sizeof(kCircuitNames) / sizeof(kCircuitNames[0])))
 
 typedef struct {
   Params p;
@@ -95,6 +96,12 @@ static const char* config_value(const mjModel* m, int instance,
 // and ranges from here (ctypes), so each number is written once. Key i: its
 // name, default, whether 0 is allowed, and its circuit (-1: any).
 int khr3hv_flexiforce_nkey(void) { return NKEY; }
+
+// circuit i's name (its index in the key table), NULL past the last; the
+// first is the default
+const char* khr3hv_flexiforce_circuit(int i) {
+  return (i >= 0 && i < NCIRCUIT) ? kCircuitNames[i] : NULL;
+}
 
 const char* khr3hv_flexiforce_key(int i, double* def, int* lo_inclusive,
                                   int* circuit) {
@@ -169,15 +176,15 @@ static int parse_params(const mjModel* m, int instance, Params* p, char* err,
   const char* circuit = config_value(m, instance, "circuit");
   p->circuit = CIRCUIT_DIVIDER;
   if (circuit) {
-    if (!strcmp(circuit, "divider")) {
-      p->circuit = CIRCUIT_DIVIDER;
-    } else if (!strcmp(circuit, "inverting")) {
-      p->circuit = CIRCUIT_INVERTING;
-    } else {
+    p->circuit = -1;
+    for (int c = 0; c < NCIRCUIT; c++) {
+      if (!strcmp(circuit, kCircuitNames[c])) p->circuit = c;
+    }
+    if (p->circuit < 0) {
       snprintf(err, errsz,
                "khr3hv.flexiforce: key 'circuit' is '%s'; allowed values: "
-               "'divider', 'inverting'",
-               circuit);
+               "'%s', '%s'",
+               circuit, kCircuitNames[0], kCircuitNames[1]);
       return -1;
     }
   }
