@@ -260,7 +260,7 @@ class Sequencer(abc.ABC):
     def __init__(self, *, nsim: int, config: GaitConfig):
         if nsim < 1:
             raise ValueError(f"nsim = {nsim!r}: must be >= 1")
-        if self.sensed and type(self).touched is Sequencer.touched:
+        if self.sensed and self.touched is None:
             raise TypeError(f"{type(self).__name__} is sensed but defines no touched()")
         self.nsim = nsim
         self.config = config
@@ -307,11 +307,10 @@ class Sequencer(abc.ABC):
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
         """(nsim,) bool: may the swing leg lift now."""
 
-    def touched(self, v_swing: np.ndarray, base: np.ndarray) -> np.ndarray:
-        """(nsim,) bool: has the swing foot landed. Read only when `sensed`,
-        and a sensed subclass must define it (checked at construction); a
-        clocked one never calls it."""
-        raise NotImplementedError
+    # touched(v_swing, base) -> (nsim,) bool: has the swing foot landed. A
+    # sensed subclass defines it (checked at construction); a clocked one has
+    # none, and the step never asks.
+    touched = None
 
     # -- stepping ------------------------------------------------------------
 

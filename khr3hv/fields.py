@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Any
 
 
-def _number(v: Any) -> bool:
+def number(v: Any) -> bool:
+    """A real number, not a bool."""
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
@@ -23,15 +24,15 @@ def check_numbers(cls: type, values: dict, where: str = "") -> None:
             continue
         v = values[f.name]
         d = f.default if f.default is not dataclasses.MISSING else None
-        numeric = _number(d) or (
+        numeric = number(d) or (
             d is None and any(t in str(f.type) for t in ("float", "int"))
         )
-        if numeric and not (_number(v) or (d is None and v is None)):
+        if numeric and not (number(v) or (d is None and v is None)):
             raise ValueError(
                 f"{where}{f.name} = {v!r} is out of range: must be a number"
             )
-        if isinstance(d, tuple) and d and all(_number(x) for x in d):
-            if not (isinstance(v, list | tuple) and all(_number(x) for x in v)):
+        if isinstance(d, tuple) and d and all(number(x) for x in d):
+            if not (isinstance(v, list | tuple) and all(number(x) for x in v)):
                 raise ValueError(
                     f"{where}{f.name} = {v!r} is out of range: must be a list of "
                     f"{len(d)} numbers"

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import fcntl
+import functools
 import glob
 import json
 import math
@@ -97,8 +98,9 @@ class Scenario:
     def name(self) -> str:
         return self.spec.name
 
-    @property
+    @functools.cached_property
     def resolved(self) -> dict:
+        """spec.describe(), built once (summary.json and the recording)."""
         return self.spec.describe()
 
 

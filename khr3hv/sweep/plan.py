@@ -20,6 +20,7 @@ import numpy as np
 
 from khr3hv import config
 from khr3hv.cli import did_you_mean
+from khr3hv.fields import number
 
 FORMAT = 2
 TOP_KEYS = ("episodes_per_point", "chunk_size", "base", "grid", "random")
@@ -86,10 +87,6 @@ def _is_range(v: dict) -> bool:
     return bool(v) and set(v) <= set(RANDOM_KEYS)
 
 
-def number(x) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
-
-
 def _check_int(name: str, v, lo: int, hi: int) -> int:
     if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
         raise SpecError(
@@ -149,9 +146,7 @@ def _draw(rng: np.random.Generator, r: dict):
     return float(rng.uniform(lo, hi))
 
 
-# PLAN
-def _check_path(where: str, path: str) -> None:
-    allowed = config.paths()
+def _check_path(where: str, path: str, allowed: list[str]) -> None:
     if path not in allowed:
         raise SpecError(
             f"{where} field {path!r} is unknown{did_you_mean(path, allowed)}; "
@@ -205,12 +200,13 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
         raise SpecError("base must be a table (a scenario: terrain, sensor, ...)")
     _scenario(base, {}, base_dir)  # the base alone must be a valid scenario
 
+    allowed = config.paths()  # the fields a sweep may set
     grid_raw = raw.get("grid", {})
     if not isinstance(grid_raw, dict):
         raise SpecError("grid must be a table of field = [values]")
     grid = []
     for p, vals in _flatten(grid_raw, "", lambda v: False):
-        _check_path("grid", p)
+        _check_path("grid", p, allowed)
         if not isinstance(vals, list) or not vals:
             raise SpecError(f"grid field {p!r} = {vals!r}: must be a non-empty list")
         grid.append([p, vals])
@@ -223,7 +219,7 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
     rseed = _check_int("random.seed", rnd_raw.pop("seed", 0), 0, 2**31 - 1)
     ranges = []
     for p, r in _flatten(rnd_raw, "", _is_range):
-        _check_path("random", p)
+        _check_path("random", p, allowed)
         ranges.append([p, _check_range(p, r)])
     if ranges and n_random < 1:
         raise SpecError(

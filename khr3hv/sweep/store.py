@@ -12,7 +12,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from khr3hv.sweep.plan import FORMAT, Plan, SpecError, number
+from khr3hv.fields import number
+from khr3hv.sweep.plan import FORMAT, Plan, SpecError
 
 MANIFEST = "sweep.json"
 CHUNK_DIR = "chunks"
