@@ -95,6 +95,23 @@ def parse_row(line: str, adc_bits: int = ADC_BITS) -> tuple[int, int, int] | Non
     return t, a, b
 
 
+def _check_counts(line: str, adc_bits: int, name: str, n: int) -> None:
+    """Name an integer field of an analyzer row that is out of its range
+    (the row is otherwise reported as malformed)."""
+    parts = line.strip().split(",")
+    if len(parts) != 3 or not all(p.strip().lstrip("-").isdigit() for p in parts):
+        return
+    tops = (_WRAP - 1, (1 << adc_bits) - 1, (1 << adc_bits) - 1)
+    for col, p, top in zip(HEADER.split(","), parts, tops, strict=True):
+        if not 0 <= int(p) <= top:
+            what = "a micros() value" if col == "t_us" else f"a {adc_bits}-bit count"
+            what = what.replace("-bit count", "-bit ADC count")
+            raise ValueError(
+                f"{name}: line {n}: {col} = {int(p)} is out of range: must be "
+                f"{what} in [0, {top}]"
+            )
+
+
 def check_banner(line: str, where: str = "") -> dict[str, float]:
     """parse_banner(line), with the fields of BANNER_LIMITS checked: a value
     that is not a number in range is an error naming the field."""
@@ -365,6 +382,8 @@ def load_csv(path: str | os.PathLike) -> Log:
                 continue
             if header == HEADER:
                 r = parse_row(s, int(meta.get("adc_bits", ADC_BITS)))
+                if r is None:
+                    _check_counts(s, int(meta.get("adc_bits", ADC_BITS)), path.name, n)
             else:
                 try:
                     r = tuple(float(x) for x in s.split(","))

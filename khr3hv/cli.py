@@ -25,12 +25,13 @@ COMMANDS: tuple[str, ...] = (
     "khr3hv.record_cmd",
     "khr3hv.analyze_cmd",
     "khr3hv.fit_cmd",
+    "khr3hv.reproduce_cmd",
 )
 
 
 def error(cmd: str, msg: str) -> int:
     """Print `khr3hv CMD: error: MSG` to stderr; the exit status 2."""
-    print(f"khr3hv {cmd}: error: {msg}", file=sys.stderr)
+    print(f"{' '.join(filter(None, ('khr3hv', cmd)))}: error: {msg}", file=sys.stderr)
     return 2
 
 
@@ -183,8 +184,22 @@ def _quiet_stdout() -> None:
         pass
 
 
+def _bad_gl(e: RuntimeError, cmd: str) -> int:
+    """One line for MuJoCo's refusal of a MUJOCO_GL value at import."""
+    if "MUJOCO_GL" not in str(e):
+        raise e
+    return error(cmd, f"{e} (allowed: glfw, egl, glx, osmesa, disable; or unset it)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    # Rerun's own log lines (ANSI-coloured, after the command's one-line
+    # report of the same fault) only when asked for with RUST_LOG
+    os.environ.setdefault("RUST_LOG", "off")
+    try:
+        parser = build_parser()
+    except RuntimeError as e:
+        words = sys.argv[1:] if argv is None else argv
+        return _bad_gl(e, next((a for a in words if a[:1] != "-"), ""))
     args, extra = parser.parse_known_args(argv)
     if extra:
         # reported by the command's parser, so the prefix names the command
@@ -196,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except RuntimeError as e:
+        return _bad_gl(e, args.command)
     except BrokenPipeError:
         # `khr3hv ... | head -1`: the reader has what it wanted; every file
         # the command writes was complete before it printed

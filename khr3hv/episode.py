@@ -80,6 +80,9 @@ class EpisodeResult:
     metrics: dict[str, np.ndarray]
     trace: dict[str, np.ndarray] | None = None
     config: EpisodeConfig | None = None
+    # per episode, its completed steps: [foot (0 left), touchdown [s],
+    # transit delay [s] (nan: none measured)]
+    steps: list[list[list[float]]] | None = None
 
     def per_episode(self) -> list[dict]:
         return [
@@ -311,6 +314,7 @@ def run(
         metrics=metrics,
         trace=tr,
         config=config,
+        steps=m.steps,
     )
 
 
@@ -329,6 +333,7 @@ class Metrics:
         self.z_max = np.zeros((nsim, 2))
         self.pending = np.full((nsim, 2), np.nan)  # touchdown time awaiting V_REF
         self.touchdowns: list[list[float]] = [[] for _ in range(nsim)]
+        self.steps: list[list[list[float]]] = [[] for _ in range(nsim)]
         self.delays: list[list[float]] = [[] for _ in range(nsim)]
         self.land_speed: list[list[float]] = [[] for _ in range(nsim)]
         self.z_prev = np.full((nsim, 2), np.nan)
@@ -367,6 +372,7 @@ class Metrics:
         )
         for i, j in zip(*np.nonzero(step), strict=True):
             self.touchdowns[i].append(t)
+            self.steps[i].append([int(j), t, math.nan])
             self.pending[i, j] = t
             # downward foot speed over the tick that ended in contact
             self.land_speed[i].append((self.z_prev[i, j] - foot_z[i, j]) / self.period)
@@ -374,6 +380,8 @@ class Metrics:
         cross = ~np.isnan(self.pending) & (v > self.v_ref) & live[:, None]
         for i, j in zip(*np.nonzero(cross), strict=True):
             self.delays[i].append(t - self.pending[i, j])
+            last = [s for s in self.steps[i] if s[0] == j][-1]
+            last[2] = t - self.pending[i, j]
             self.pending[i, j] = np.nan
         self.air = np.where(contact, 0, self.air + 1)
         # only a real lift-off (as long and as high as a step's) ends the wait

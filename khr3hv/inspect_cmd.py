@@ -42,10 +42,9 @@ def handle(args: argparse.Namespace) -> int:
         print(json.dumps(s, indent=2))
     else:
         print(f"{args.recording}: {scenario.get('name', '?')}, {s['ticks']} ticks")
-        print(format_table(s))
         d = s["step_durations_s"]
-        if d:
-            print("  step durations    ", " ".join(f"{x:.3g}" for x in d), "s")
+        durations = " ".join(f"{x:.3g}" for x in d) + " s" if d else "-"
+        print(format_table(s, (("step durations", durations),)))
     if args.plots:
         from khr3hv.cli import cannot_write
         from khr3hv.episode import metric_v_ref

@@ -207,7 +207,9 @@ def versions() -> dict:
     return out
 
 
-def format_table(s: dict) -> str:
+def format_table(s: dict, extra: tuple[tuple[str, str], ...] = ()) -> str:
+    """The summary as aligned rows, then `extra` (label, text) rows."""
+
     def f(v, unit=""):
         if v is None:
             return "-"
@@ -226,6 +228,7 @@ def format_table(s: dict) -> str:
         ("mean step", f(s["mean_step_s"], " s")),
         ("mean transit delay", f(s["mean_transit_delay_s"], " s")),
         ("peak force L / R", f"{f(pk['left'], ' N')} / {f(pk['right'], ' N')}"),
+        *extra,
     ]
     w = max(len(r[0]) for r in rows)
     return "\n".join(f"  {a:<{w}}  {b}" for a, b in rows)

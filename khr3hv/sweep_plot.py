@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from khr3hv.cli import did_you_mean
+from khr3hv.config import axis_label
 from khr3hv.sweep import MANIFEST, SUMMARY_FILES, SpecError, atomic_write
 
 LABELS = {
@@ -69,7 +70,8 @@ def plot(
     if not (out / SUMMARY_FILES[0]).exists():
         raise FileNotFoundError(f"{out} has no {SUMMARY_FILES[0]}: finish the sweep")
     try:
-        params = json.loads(man.read_text(encoding="utf-8"))["params"]
+        manifest = json.loads(man.read_text(encoding="utf-8"))
+        params = manifest["params"]
         if not isinstance(params, list):
             raise TypeError
     except (OSError, UnicodeDecodeError, ValueError, TypeError, KeyError):
@@ -93,6 +95,7 @@ def plot(
                 f"allowed: {allowed}"
             )
     x, y = _axes(params, d, x, y)
+    logs = _log_fields(manifest.get("spec"))
     clash = [f"{m}.png" for m in metrics if (out / "plots" / f"{m}.png").exists()]
     if clash and not force:
         raise SpecError(
@@ -112,8 +115,13 @@ def plot(
         elif y is None:
             xs = _sorted_unique(d[x])
             ys = [_mean(val, [str(v) == str(u) for v in d[x]]) for u in xs]
-            ax.plot([str(u) for u in xs], ys, "o-")
-            ax.set_xlabel(x)
+            if x in logs or all(isinstance(u, int | float) for u in xs):
+                ax.plot(xs, ys, "o-")  # a numeric axis, spaced by value
+                if x in logs:
+                    _log_axis(ax, ax.xaxis)
+            else:
+                ax.plot([str(u) for u in xs], ys, "o-")
+            ax.set_xlabel(axis_label(x))
             ax.set_ylabel(label)
         else:
             xs, ys = _sorted_unique(d[x]), _sorted_unique(d[y])
@@ -122,6 +130,9 @@ def plot(
             if len(xs) * len(ys) > 4 * len(val):  # random samples: no grid
                 sc = ax.scatter(d[x], d[y], c=val, cmap="viridis", s=40, **span)
                 fig.colorbar(sc, ax=ax, label=label)
+                # a log-sampled field on a log axis (a grid's cells are even)
+                for axis in [a for f, a in ((x, ax.xaxis), (y, ax.yaxis)) if f in logs]:
+                    _log_axis(ax, axis)
             else:
                 grid = np.full((len(ys), len(xs)), np.nan)
                 for j, vy in enumerate(ys):
@@ -149,14 +160,41 @@ def plot(
                 ax.set_xticks(range(len(xs)), [_tick(v) for v in xs])
                 ax.set_yticks(range(len(ys)), [_tick(v) for v in ys])
                 fig.colorbar(im, ax=ax, label=label)
-            ax.set_xlabel(x)
-            ax.set_ylabel(y)
+            ax.set_xlabel(axis_label(x))
+            ax.set_ylabel(axis_label(y))
         ax.set_title(label)
         path = out / "plots" / f"{m}.png"
         atomic_write(path, lambda f, fig=fig: fig.savefig(f, format="png", dpi=100))
         plt.close(fig)
         files.append(path)
     return files
+
+
+def _log_axis(ax, axis) -> None:
+    """A log scale labelled at the decades only (minor labels overlap)."""
+    from matplotlib.ticker import NullFormatter
+
+    (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _log_fields(spec) -> set[str]:
+    """Fields sampled on a log scale: `log = true` in a random range, or a
+    grid of positive values spanning a factor of 10 or more in equal ratios."""
+    out = set()
+    try:
+        for path, r in spec["random"]["ranges"]:
+            if isinstance(r, dict) and r.get("log"):
+                out.add(path)
+        for path, vals in spec["grid"]:
+            v = np.asarray(sorted(vals), float) if len(vals) > 2 else None
+            if v is not None and v[0] > 0 and v[-1] >= 10 * v[0]:
+                ratio = v[1:] / v[:-1]
+                if np.allclose(ratio, ratio[0], rtol=0.05):
+                    out.add(path)
+    except (TypeError, KeyError, ValueError):
+        pass  # an older manifest: linear axes
+    return out
 
 
 def _sorted_unique(vals: list) -> list:

@@ -1,5 +1,6 @@
 """Fig. 5 analogue: left/right foot x over a 20 s table2 episode on each of
-the four presets (seed 0), into docs/gait_fig5.png.
+the four presets (seed 0), into docs/gait_fig5.png (`khr3hv reproduce`
+draws the same figure as fig5_legs.png).
 
 .venv/bin/python scripts/gait_fig5.py [--out docs/gait_fig5.png] [--force]
     [--duration 20] [--seed 0] [--balance none|imu]
@@ -8,10 +9,7 @@ the four presets (seed 0), into docs/gait_fig5.png.
 import argparse
 from pathlib import Path
 
-from khr3hv import episode
-from khr3hv.mcu import ADCConfig
-
-PRESETS = ("smooth-hard", "smooth-soft", "non-smooth-hard", "non-smooth-soft")
+from khr3hv import paper
 
 
 def main() -> None:
@@ -25,45 +23,16 @@ def main() -> None:
     a = ap.parse_args()
     if a.out.exists() and not a.force:
         raise SystemExit(f"{a.out} exists; pass --force to overwrite it")
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
-    for ax, name in zip(axes, PRESETS, strict=True):
-        cfg = episode.EpisodeConfig(
-            terrain=name,
-            controller=a.controller,
-            controller_config={"balance": a.balance},
-            adc=ADCConfig(noise=0.005),
-            duration=a.duration,
+    runner = paper.Runner(0.0)
+    runs = {
+        (name, a.balance): runner.run(
+            paper.gait_config(name, a.controller, a.balance, a.duration),
+            [a.seed],
+            trace=True,
         )
-        r = episode.run(cfg, seeds=[a.seed], trace=True)
-        t, x = r.trace["time"], r.trace["foot_x"][:, 0]
-        ax.plot(t, 1e3 * x[:, 0], label="left foot")
-        ax.plot(t, 1e3 * x[:, 1], label="right foot")
-        if name.startswith("non-smooth"):
-            flat = 1e3 * r.terrains[0]["flat_start"]
-            ax.axhline(flat, color="0.5", lw=0.8, ls=":", label="bumps begin")
-        m = r.per_episode()[0]
-        fell = f", fell at {m['fall_time_s']:.1f} s" if m["fell"] else ""
-        ax.set_title(
-            f"{name}: {m['steps']} steps, {1e3 * m['distance_m']:.0f} mm{fell}",
-            fontsize=10,
-        )
-        ax.set_ylabel("x [mm]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left")
-    axes[2].legend(loc="upper left")
-    axes[-1].set_xlabel("time [s]")
-    layer = " + IMU balance" if a.balance == "imu" else ""
-    fig.suptitle(
-        f"{a.controller}{layer}, seed {a.seed}: foot positions (cf. paper Fig. 5)"
-    )
-    fig.tight_layout()
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(a.out, dpi=110)
+        for name in paper.PRESETS
+    }
+    paper.fig5(a.out, runs, seed=0, balance=a.balance)
     print(a.out)
 
 

@@ -14,10 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from khr3hv import episode, terrains
-from khr3hv.mcu import ADCConfig
-
-CONTROLLERS = ("table2", "open-loop")
+from khr3hv import episode, paper, terrains
 
 
 def main() -> None:
@@ -50,20 +47,14 @@ def main() -> None:
     )
     print("| RMS height mm | controller | balance | falls | speed m/s (median) |")
     print("|---|---|---|---|---|")
-    combos = [(c, b) for c in CONTROLLERS for b in a.balance]
+    combos = [(c, b) for c in paper.CONTROLLERS for b in a.balance]
     rate = {k: [] for k in combos}
     for amp in a.amplitudes:
         ground = terrains.replace(
             base, amplitude=amp * 1e-3, height_range=max(0.02, 6 * amp * 1e-3)
         )
         for ctl, bal in combos:
-            cfg = episode.EpisodeConfig(
-                terrain=ground,
-                controller=ctl,
-                controller_config={"balance": bal},
-                adc=ADCConfig(noise=0.005),
-                duration=a.duration,
-            )
+            cfg = paper.gait_config(ground, ctl, bal, a.duration)
             m = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread).metrics
             falls = int(m["fell"].sum())
             rate[ctl, bal].append(falls / a.seeds)
@@ -72,47 +63,14 @@ def main() -> None:
                 f"{np.median(m['distance_m']) / a.duration:.3f} |",
                 flush=True,
             )
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     print("| controller | balance | RMS height at 50 % falls mm |")
     print("|---|---|---|")
     for (ctl, bal), r in rate.items():
-        print(f"| {ctl} | {bal} | {half_rate(a.amplitudes, r)} |")
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    marks = {"table2": "o-", "open-loop": "s--"}
-    for ctl, bal in combos:
-        label = ctl + (" + IMU balance" if bal == "imu" else "")
-        face = "none" if bal == "none" else None
-        (line,) = ax.plot(
-            a.amplitudes, 100 * np.array(rate[ctl, bal]), marks[ctl], label=label
-        )
-        if face:
-            line.set_markerfacecolor("none")
-    ax.set_xlabel("RMS height of the ground [mm] (correlation length 3 cm)")
-    ax.set_ylabel(f"episodes fallen in {a.duration:g} s [%]")
-    ax.set_ylim(-5, 105)
-    ax.set_title(f"{a.preset} ground, {a.seeds} seeds per point")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(a.out, dpi=120)
+        h = paper.half_rate(a.amplitudes, r)
+        h = f"> {a.amplitudes[-1]:g}" if h == float("inf") else f"{h:.2f}"
+        print(f"| {ctl} | {bal} | {h} |")
+    paper.fig_roughness(a.out, a.amplitudes, rate, a.seeds, a.duration, a.preset)
     print(f"wrote {a.out}")
-
-
-def half_rate(amps, rates) -> str:
-    """The RMS height [mm] where the fall rate first reaches 0.5, linear
-    between the measured points ('> max' if never)."""
-    for i, r in enumerate(rates):
-        if r >= 0.5:
-            if i == 0:
-                return f"<= {amps[0]:g}"
-            a0, a1, r0 = amps[i - 1], amps[i], rates[i - 1]
-            return f"{a0 + (0.5 - r0) / (r - r0) * (a1 - a0):.2f}"
-    return f"> {amps[-1]:g}"
 
 
 if __name__ == "__main__":

@@ -84,32 +84,24 @@ def dynamic_series() -> list[str]:
 
 
 def walk_stream() -> tuple[list[str], list[str]]:
-    from khr3hv import episode
+    from khr3hv import episode, paper
     from khr3hv.mcu import ADCConfig
 
     cfg = episode.EpisodeConfig(
         terrain="smooth-soft", duration=10.0, adc=ADCConfig(noise=0.002)
     )
     r = episode.run(cfg, seeds=[1], trace=True, nthread=1)
-    t_us = (T_OFFSET_US + np.rint(r.trace["time"] * 1e6).astype(np.int64)) % (1 << 32)
-    counts = r.trace["adc_counts"][:, 0]
-    banner = (
-        "# khr3hv-analyzer 1 rate_hz=100 adc_bits=10 adc_ref_v=5.0 supply_v=5.0 "
-        "rm_ohm=100000"
-    )
-    rows = [f"{t},{a},{b}" for t, (a, b) in zip(t_us, counts, strict=True)]
+    stream = paper.firmware_rows(r, T_OFFSET_US)  # banner, header, rows
     m = r.per_episode()[0]
     walk = [
         "# SYNTHETIC log made by scripts/make_example_data.py, not a measurement:",
         "# a simulated 10 s table2 walk on smooth-soft ground (seed 1), its ADC",
         "# counts with 2 mV noise in the firmware's stream format. Simulation",
         f"# summary: steps={m['steps']} mean_step_s={m['mean_step_s']:.4g}",
-        banner,
-        "t_us,adc_l,adc_r",
-        *rows,
+        *stream,
     ]
     # the fixture is exactly what the firmware prints: banner, header, rows
-    fixture = [banner, "t_us,adc_l,adc_r", *rows[:120]]
+    fixture = stream[: 2 + 120]
     return walk, fixture
 
 

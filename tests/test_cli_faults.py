@@ -3,6 +3,7 @@ itself, TOML nested past what a parser can follow, standard output that is
 a closed pipe or a full device. Each gets one line and its exit status,
 never a traceback."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -211,3 +212,66 @@ def test_internal_fields_are_not_sweepable():
     assert "terrain.stiffness" in config.paths()
     assert "controller.balance" in config.paths()
     assert "imu.gyro_noise" in config.paths()
+
+
+def test_an_invalid_mujoco_gl_is_one_line(tmp_path):
+    # `run` never renders, but MuJoCo checks MUJOCO_GL when it is imported
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    out = tmp_path / "r"
+    r = subprocess.run(
+        [*_khr3hv(), "run", "--duration", "0.01", "--no-rerun", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert r.returncode == 2, r.stderr
+    err = r.stderr.strip()
+    assert "\n" not in err and err.startswith("khr3hv run: error: "), err
+    assert "MUJOCO_GL: bogus" in err and "egl" in err, err
+    assert not out.exists()
+
+
+def test_a_mistyped_range_key_is_suggested(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        "[base]\nrun.duration = 0.1\n[random]\nn = 2\n"
+        '"controller.v_ref" = { mn = 0.6, max = 0.8 }\n'
+    )
+    _one_error(
+        capsys,
+        ["sweep", str(spec), "--out", str(tmp_path / "o")],
+        "random field 'controller.v_ref': unknown key 'mn' (did you mean 'min'?)",
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_adc_count_out_of_range_is_named(tmp_path, capsys):
+    log = tmp_path / "a.csv"
+    log.write_text("t_us,adc_l,adc_r\n0,10,10\n1000,1500,10\n2000,10,10\n")
+    _one_error(
+        capsys,
+        ["analyze", str(log)],
+        "line 3: adc_l = 1500 is out of range: must be a 10-bit ADC count in [0, 1023]",
+    )
+    log.write_text("t_us,adc_l,adc_r\n0,10,10\n1000,1,10\n4294967296,10,10\n")
+    _one_error(capsys, ["analyze", str(log)], "line 4: t_us = 4294967296")
+
+
+def test_an_unreachable_viewer_is_our_warning_alone(tmp_path):
+    # Rerun's SDK logs the same fault in ANSI colours unless RUST_LOG asks
+    env = {k: v for k, v in os.environ.items() if k != "RUST_LOG"}
+    out = tmp_path / "r"
+    url = "rerun+http://127.0.0.1:1/proxy"  # port 1: nothing listens
+    r = subprocess.run(
+        [*_khr3hv(), "run", "--duration", "0.01", "--no-plots", "--quiet"]
+        + ["--connect", url, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "\x1b[" not in r.stderr and "ERROR" not in r.stderr, r.stderr
+    assert "khr3hv run: warning: viewer:" in r.stderr, r.stderr
+    assert (out / "recording.rrd").is_file()

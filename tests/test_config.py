@@ -187,3 +187,34 @@ def test_scenario_config_is_frozen_and_describes_itself():
     assert d["terrain"]["seed"] == 2  # the terrain simulated: seeded by the run
     assert d["run"] == dataclasses.asdict(sc.run)
     assert d["controller"]["name"] == "table2" and d["controller"]["v_ref"] == 0.75
+
+
+def _field_types() -> dict[str, str]:
+    """section.field -> the annotation of every dataclass field behind it."""
+    from khr3hv import controllers, imu, mcu, sensor, terrains
+
+    classes = {
+        "terrain": list(terrains.KINDS.values()),
+        "sensor": [sensor.SensorParams],
+        "controller": [controllers.config_class(n) for n in controllers.names()],
+        "adc": [mcu.ADCConfig],
+        "imu": [imu.IMUConfig],
+        "run": [config.RunConfig],
+    }
+    out = {}
+    for sec, cls_list in classes.items():
+        for cls in cls_list:
+            for f in dataclasses.fields(cls):
+                t = f.type if isinstance(f.type, str) else f.type.__name__
+                out.setdefault(f"{sec}.{f.name}", t)
+    return out
+
+
+def test_every_numeric_field_has_a_unit():
+    types = _field_types()
+    numeric = [p for p in config.paths() if p in types and types[p] != "str"]
+    numeric = [p for p in numeric if types[p] != "bool"]
+    assert numeric and [p for p in numeric if p not in config.UNITS] == []
+    assert set(config.UNITS) <= set(config.paths())
+    assert config.axis_label("terrain.stiffness") == "terrain.stiffness [N/m]"
+    assert config.axis_label("run.seed") == "run.seed"

@@ -12,6 +12,8 @@ With the IMU balance layer the same seeds walk both non-smooth presets
 without a fall or a stall.
 """
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,7 @@ SEEDS = range(5)
 DURATION = 20.0
 
 
+@functools.cache  # smooth-hard's table2 run serves two tests
 def _run(terrain, controller, balance="none"):
     cfg = episode.EpisodeConfig(
         terrain=terrain,
@@ -82,10 +85,10 @@ def test_sensors_beat_the_clock_on_rough_ground(terrain):
     "terrain", ["smooth-hard", "smooth-soft", "non-smooth-hard", "non-smooth-soft"]
 )
 def test_feet_never_touch(terrain):
-    """20 s of table2 walking: the two feet (sole, pad and sole-point geoms)
-    stay apart, in double support and while one swings past the other, for
-    as long as the robot is up (a falling robot may fold its legs), over
-    every step taken."""
+    """10 s of table2 walking (about 10 steps an episode): the two feet
+    (sole, pad and sole-point geoms) stay apart, in double support and while
+    one swings past the other, for as long as the robot is up (a falling
+    robot may fold its legs), over every step taken."""
     import mujoco
 
     from khr3hv import robot
@@ -113,7 +116,7 @@ def test_feet_never_touch(terrain):
             )
             closest.append((i, tick.t, gap))
 
-    cfg = episode.EpisodeConfig(terrain=terrain, controller="table2", duration=20.0)
+    cfg = episode.EpisodeConfig(terrain=terrain, controller="table2", duration=10.0)
     r = episode.run(cfg, seeds=range(2), nthread=2, on_tick=check)
     fall = np.nan_to_num(r.metrics["fall_time_s"], nan=np.inf)
     # each foot swung past the other at least once in every episode

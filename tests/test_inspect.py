@@ -69,6 +69,16 @@ def test_cli_inspect_json_and_plots(run_dir, tmp_path, capsys):
     assert main(["inspect", rec, "--plots", str(pdir), "--force"]) == 0
 
 
+def test_text_table_is_aligned(run_dir, capsys):
+    assert main(["inspect", str(run_dir / "recording.rrd")]) == 0
+    rows = capsys.readouterr().out.splitlines()[1:]
+    labels = [r[2:].split("  ")[0] for r in rows]
+    assert labels[-1] == "step durations" and "fell" in labels
+    # every value starts in the same column
+    starts = {len(r) - len(r[2:].split("  ", 1)[1].lstrip()) for r in rows}
+    assert len(starts) == 1, rows
+
+
 def test_bad_recording(tmp_path, capsys):
     assert main(["inspect", str(tmp_path / "none.rrd")]) == 2
     assert "does not exist" in capsys.readouterr().err

@@ -877,3 +877,34 @@ def test_sweep_plot_rate_colours_span_zero_to_one(finished, tmp_path, monkeypatc
     rate, speed = clims
     assert rate == (0.0, 1.0)  # every point may succeed: still 0..1, not 0.9..1.1
     assert speed != (0.0, 1.0)
+
+
+def test_sweep_plot_axes_carry_units_and_log_sampling(finished, tmp_path, monkeypatch):
+    import shutil
+
+    import matplotlib.axes
+
+    from khr3hv import cli, sweep_plot
+
+    _, ref, _ = finished
+    out = tmp_path / "out"
+    shutil.copytree(ref, out)
+    labels = []
+    real = matplotlib.axes.Axes.set_xlabel
+
+    def spy(self, text, *a, **k):
+        labels.append(text)
+        return real(self, text, *a, **k)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "set_xlabel", spy)
+    assert cli.main(["sweep-plot", str(out), "--force"]) == 0
+    assert labels and all(lab == "terrain.stiffness [N/m]" for lab in labels)
+    # which fields are drawn on a log axis
+    spec = {
+        "grid": [["terrain.stiffness", [1e3, 1e4, 1e5]], ["adc.noise", [0, 1, 2]]],
+        "random": {"ranges": [["sensor.pi", {"min": 1e-6, "max": 2e-6, "log": True}]]},
+    }
+    assert sweep_plot._log_fields(spec) == {"terrain.stiffness", "sensor.pi"}
+    spec["grid"][0][1] = [1e3, 2e3, 9e4]  # wide but not in equal ratios
+    assert sweep_plot._log_fields(spec) == {"sensor.pi"}
+    assert sweep_plot._log_fields(None) == set()

@@ -151,6 +151,14 @@ def _draw(rng: np.random.Generator, r: dict):
 
 
 def _check_path(where: str, path: str, allowed: list[str]) -> None:
+    field, _, key = path.rpartition(".")
+    if path not in allowed and field in allowed:
+        # `{ mn = 0.6 }`: a range table with a mistyped key
+        raise SpecError(
+            f"{where} field {field!r}: unknown key {key!r}"
+            f"{did_you_mean(key, RANDOM_KEYS)}; a range table takes "
+            f"{', '.join(RANDOM_KEYS)}"
+        )
     if path not in allowed:
         raise SpecError(
             f"{where} field {path!r} is unknown{did_you_mean(path, allowed)}; "
