@@ -562,7 +562,9 @@ def report(r: dict, size: Size, label: str, command: str, wall_s: float) -> str:
             "-",
             f"50 % falls at {mm(half['table2', 'none'])} mm alone, "
             f"{mm(half['table2', 'imu'])} mm with the layer "
-            f"({ratio:.1f}x)",
+            f"({ratio:.1f}x)"
+            if math.isfinite(ratio)
+            else "(more than the heights tried)",
             "fig_roughness.png",
         ),
     ]

@@ -103,8 +103,12 @@ SKIPS = [
     (r"--backend ray .*--address", "needs a Ray cluster"),
     (r"(^| )(\[|[A-Z][A-Z_]+(\.\w+)?( |$))|\|", "synopsis with placeholders"),
 ]
-# Commands of more than a few minutes (exact lines): none at present.
-LONG: set[str] = set()
+# Commands of more than a few minutes (exact lines); .ci/run runs the quick
+# reproduction after the suite.
+LONG: set[str] = {
+    "khr3hv reproduce --out runs/paper",
+    "khr3hv reproduce --quick --out runs/quick",
+}
 
 
 def shell_blocks(path: Path) -> list[tuple[int, list[str]]]:
