@@ -61,6 +61,22 @@ class BalanceFields:
     # [s] standing still at the start: the gyro's zero-rate output and the
     # tilt's zero are averaged over it (the settle phase)
     calib_time: float = 0.2
+    # The step adapts to the ground the feet meet (a sensed gait only): at
+    # each touchdown the swing foot's height against the stance foot's,
+    # from the commanded legs at the sensed touch, is compared with the
+    # previous touchdown's; the roughness estimate is the largest such
+    # change, decaying by roughness_decay a step. Each swing takes
+    # calm_step_length [m] at calm_roughness [m] or less, rough_step_length
+    # at rough_roughness or more, linear between. Measured (seeds 0..3, 20
+    # s): the change has a median absolute deviation of 0.03-0.05 mm on the
+    # smooth presets and 2.2-3.4 mm on the non-smooth ones; with the layer,
+    # 55 mm steps walk smooth ground at 0.054-0.056 m/s and 30 mm steps
+    # fell in 0/20 on non-smooth-hard where 40 mm fell in 1/20.
+    calm_step_length: float = 0.055
+    rough_step_length: float = 0.03
+    calm_roughness: float = 0.002
+    rough_roughness: float = 0.003
+    roughness_decay: float = 0.8
 
     def check_balance(self) -> None:
         if self.balance not in BALANCE_MODES:
@@ -85,6 +101,19 @@ class BalanceFields:
         for f in ("ankle_tilt_gain", "hip_tilt_gain"):
             if not getattr(self, f) <= 5:
                 raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 5]")
+        for f in ("calm_step_length", "rough_step_length"):
+            if not getattr(self, f) <= 0.06:
+                raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 0.06] m")
+        if not 0 <= self.calm_roughness < self.rough_roughness <= 0.05:
+            raise ValueError(
+                f"calm_roughness = {self.calm_roughness!r}, rough_roughness = "
+                f"{self.rough_roughness!r}: must satisfy 0 <= calm_roughness < "
+                "rough_roughness <= 0.05 m"
+            )
+        if not 0 <= self.roughness_decay < 1:
+            raise ValueError(
+                f"roughness_decay = {self.roughness_decay!r}: must be in [0, 1)"
+            )
         for f in ("ankle_rate_gain", "hip_rate_gain"):
             if not getattr(self, f) <= 1:
                 raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 1] s")
@@ -188,6 +217,26 @@ class Balance:
         self.filter.reset()
         self.correction = np.zeros((self.nsim, 3))  # ankle pitch, ankle roll, hip roll
         self.integral = np.zeros(self.nsim)  # [rad s] of roll error
+        # [m] the ground's, as stepped on; unknown at the start: rough, so the
+        # first steps are the careful ones
+        self.roughness = np.full(self.nsim, self.config.rough_roughness)
+        self.touch_height = np.full(self.nsim, np.nan)  # [m] the last touchdown's
+
+    def touchdown(self, ids: np.ndarray, height: np.ndarray) -> None:
+        """The swing feet of sims `ids` touched down `height` [m] above (+)
+        their stance feet: update the roughness estimate."""
+        d = np.abs(height - self.touch_height[ids])
+        d = np.where(np.isfinite(d), d, 0.0)
+        c = self.config
+        self.roughness[ids] = np.maximum(d, c.roughness_decay * self.roughness[ids])
+        self.touch_height[ids] = height
+
+    def step_length(self) -> np.ndarray:
+        """(nsim,) [m] the next swing's step, from the roughness estimate."""
+        c = self.config
+        w = (self.roughness - c.calm_roughness) / (c.rough_roughness - c.calm_roughness)
+        w = np.clip(w, 0.0, 1.0)
+        return c.calm_step_length + w * (c.rough_step_length - c.calm_step_length)
 
     def correct(
         self,
@@ -240,4 +289,5 @@ class Balance:
             "balance_ankle_pitch": self.correction[:, 0].copy(),
             "balance_ankle_roll": self.correction[:, 1].copy(),
             "balance_hip_roll": self.correction[:, 2].copy(),
+            "roughness": self.roughness.copy(),
         }

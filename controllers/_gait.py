@@ -57,6 +57,7 @@ SHANK = 0.065  # [m] knee to ankle pitch
 HIP_ROLL_Y = 0.017  # [m] hip roll axis from the mid-plane (model)
 ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
 LEAN_MAX = 0.24  # [rad] the left hip roll's lower limit is -0.2409
+MAX_RETRIES = 2  # a foot lost over a dip steps again, half as far, this often
 _JOINT = {n: i for i, n in enumerate(robot.ACTUATOR_NAMES)}
 
 
@@ -289,6 +290,7 @@ class Sequencer(abc.ABC):
         self.stance = np.full(n, LEFT, dtype=np.int64)  # V_L gates the right leg
         self.steps = np.zeros(n, dtype=np.int64)  # commanded steps put down
         self.closing = np.zeros(n, dtype=bool)
+        self.retries = np.zeros(n, dtype=np.int64)  # re-steps of a lost foot
         self.base_sum = np.zeros(n)  # swing foot's samples during SWING
         self.base_n = np.zeros(n)
         if self.config.n_steps > 0:
@@ -420,15 +422,27 @@ class Sequencer(abc.ABC):
             r = rows[probe]
             p1[r, sw_h[r]] = self.params[r, st_h[r]] - c.probe_depth
             lost = done & (old == PROBE) & ~touch
-            new[lost] = HOLD
-            p1[lost] = self.params[lost]
+            # with the balance layer a lost foot steps again, half as far
+            # (lift, swing back, down, sensed), up to MAX_RETRIES times
+            retry = lost & (self.retries < MAX_RETRIES) & (self.balance is not None)
+            self.retries[retry] += 1
+            new[retry] = LIFT
+            r = rows[retry]
+            p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height + c.probe_depth
+            hold = lost & ~retry
+            new[hold] = HOLD
+            p1[hold] = self.params[hold]
         else:
             m = done & (old == DOWN)
         # a foot that touches while still swinging (a bump, or the body
         # tipping onto it) lands where it is
+        if self.sensed and self.balance is not None and m.any():
+            r = rows[m]
+            self.balance.touchdown(r, self.params[r, sw_h[r]] - self.params[r, st_h[r]])
         caught = m & (old == SWING)
         r = rows[caught]
         p1[r, sw_x[r]] = self.params[r, sw_x[r]]
+        self.retries[m] = 0
         self.steps[m & ~self.closing] += 1
         fin = m & self.closing
         new[fin] = CENTER
@@ -473,7 +487,11 @@ class Sequencer(abc.ABC):
         m = done & (old == LIFT)
         new[m] = SWING
         r = rows[m]
-        p1[r, sw_x[r]] = np.where(self.closing[r], 0.0, c.step_length)
+        step = c.step_length
+        if self.sensed and self.balance is not None:
+            step = self.balance.step_length()[r]  # adapted to the ground
+        step = step * 0.5 ** self.retries[r]
+        p1[r, sw_x[r]] = np.where(self.closing[r], 0.0, step)
         self.base_sum[m] = 0.0
         self.base_n[m] = 0
         m = done & (old == SWING)

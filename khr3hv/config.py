@@ -358,11 +358,15 @@ UNITS: dict[str, str] = {
         [
             f"controller.{f}"
             for f in (
+                "calm_roughness",
+                "calm_step_length",
                 "com_target",
                 "crouch",
                 "land_height",
                 "lift_height",
                 "probe_depth",
+                "rough_roughness",
+                "rough_step_length",
                 "step_length",
                 "unload",
                 "wait_unload",
@@ -378,7 +382,13 @@ UNITS: dict[str, str] = {
     ),
     **dict.fromkeys(["controller.v_ref", "controller.touch_margin"], "V"),
     **dict.fromkeys(
-        ["controller.gate_from", "controller.gate_samples", "controller.n_steps"], "1"
+        [
+            "controller.gate_from",
+            "controller.gate_samples",
+            "controller.n_steps",
+            "controller.roughness_decay",
+        ],
+        "1",
     ),
     "controller.probe_speed": "m/s",
     "controller.wait_integral_gain": "1/s",

@@ -33,6 +33,7 @@ def main() -> None:
     )
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--balance", nargs="+", default=["none", "imu"])
+    ap.add_argument("--controllers", nargs="+", default=list(paper.CONTROLLERS))
     ap.add_argument("--duration", type=float, default=20.0, help="[s]")
     ap.add_argument("--nthread", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("docs/gait_roughness.png"))
@@ -47,7 +48,7 @@ def main() -> None:
     )
     print("| RMS height mm | controller | balance | falls | speed m/s (median) |")
     print("|---|---|---|---|---|")
-    combos = [(c, b) for c in paper.CONTROLLERS for b in a.balance]
+    combos = [(c, b) for c in a.controllers for b in a.balance]
     rate = {k: [] for k in combos}
     for amp in a.amplitudes:
         ground = terrains.replace(

@@ -250,3 +250,36 @@ def test_waiting_integral_moves_a_held_body_and_leaks_away():
     for k in range(600, 800):  # 2 s: 7 leak times
         bal.correct(ctrl, held, k * 0.01, np.zeros(2), np.zeros(2, bool))
     assert bal.correction[0, 1] == pytest.approx(bal.correction[1, 1], abs=1e-3)
+
+
+def test_step_adapts_to_the_ground_the_feet_meet():
+    c = BalanceFields(balance="imu")
+    b = Balance(3, c)
+    # unknown ground at the start: the careful step
+    np.testing.assert_allclose(b.step_length(), c.rough_step_length)
+    ids = np.arange(3)
+    # sim 0 lands at one height every step (smooth), sim 1 on bumps of
+    # +-4 mm, sim 2 on the smooth ground and then one bump
+    heights = {0: [0.005] * 12, 1: [0.001, 0.009] * 6, 2: [0.005] * 11 + [0.0105]}
+    for k in range(12):
+        b.touchdown(ids, np.array([heights[i][k] for i in range(3)]))
+        if k == 10:
+            # calm: the decay took the start's estimate below calm_roughness
+            assert b.step_length()[0] == pytest.approx(c.calm_step_length)
+            assert b.step_length()[2] == pytest.approx(c.calm_step_length)
+    s = b.step_length()
+    assert s[0] == pytest.approx(c.calm_step_length)
+    assert s[1] == pytest.approx(c.rough_step_length)  # 8 mm changes
+    assert s[2] == pytest.approx(c.rough_step_length)  # one 5.5 mm bump
+    assert b.roughness[2] == pytest.approx(0.0055)
+    # between the two: linear in the estimate
+    b.roughness[:] = 0.5 * (c.calm_roughness + c.rough_roughness)
+    np.testing.assert_allclose(
+        b.step_length(), 0.5 * (c.calm_step_length + c.rough_step_length)
+    )
+    with pytest.raises(ValueError, match="calm_roughness"):
+        BalanceFields(calm_roughness=0.004, rough_roughness=0.003).check_balance()
+    with pytest.raises(ValueError, match="roughness_decay"):
+        BalanceFields(roughness_decay=1.0).check_balance()
+    with pytest.raises(ValueError, match="calm_step_length"):
+        BalanceFields(calm_step_length=0.07).check_balance()

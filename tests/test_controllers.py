@@ -334,6 +334,29 @@ def test_touchdown_stops_at_contact_and_holds_without():
     np.testing.assert_allclose(c.ctrl[1], held)
 
 
+def test_with_the_balance_layer_a_lost_foot_steps_again_shorter():
+    """balance = "imu": a foot that probes to probe_depth untouched is
+    lifted and put down again half as far ahead, sensed as before; after
+    MAX_RETRIES such steps the robot holds its stance as without the layer."""
+    c = controllers.make("table2", 1, {"balance": "imu"})
+    imu = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 9.81]])
+    t, reach, lifts = 0.0, [], 0
+    prev = c.phase[0]
+    while t < 12 and c.phase[0] != g.HOLD:
+        v = loaded_stance(t, c)
+        if c.phase[0] in (g.DOWN, g.PROBE):
+            v[0, 1] = OFF  # the right foot never touches
+        c.step(v, t, imu)
+        if c.phase[0] == g.SWING and prev != g.SWING:
+            reach.append(c.p1[0, g.XR])
+        lifts += c.phase[0] == g.LIFT and prev == g.PROBE
+        prev = c.phase[0]
+        t += DT
+    assert c.phase[0] == g.HOLD and c.steps[0] == 0
+    assert lifts == g.MAX_RETRIES and len(reach) == 1 + g.MAX_RETRIES
+    np.testing.assert_allclose(reach[1:], [reach[0] / 2, reach[0] / 4])
+
+
 def test_open_loop_puts_the_foot_down_on_its_clock():
     """open-loop never probes: DOWN ends after down_time whatever the feet
     read, and the next shift starts."""

@@ -8,8 +8,9 @@ On the smooth presets the gait is held to no fall and a speed floor. On the
 non-smooth presets the paper's table2 alone is not fall-free (docs/gait.md);
 what is checked there is the paper's argument, measured: the sensor-paced
 gait falls less often than the same primitive on a clock, and still walks.
-With the IMU balance layer the same seeds walk both non-smooth presets
-without a fall or a stall.
+With the IMU balance layer (its step adapted to the ground) the same seeds
+walk both non-smooth presets without a fall or a stall, and smooth ground
+faster.
 """
 
 import functools
@@ -45,9 +46,10 @@ def test_table2_with_the_imu_walks_every_ground(terrain):
     m = r.metrics
     assert not m["fell"].any() and not m["diverged"].any(), r.per_episode()
     speed = m["distance_m"] / DURATION
-    # no stall (below 0.02 m/s counts as one); smooth ground at the pace of
-    # 40 mm steps (0.038-0.040 m/s measured: the layer costs 0.002-0.003 m/s)
-    floor = 0.035 if terrain.startswith("smooth") else 0.02
+    # no stall (below 0.02 m/s counts as one; 0.022-0.034 measured); smooth
+    # ground at the pace of the layer's calm 55 mm steps (0.050-0.055 m/s
+    # measured, 0.045-0.055 over seeds 0..39)
+    floor = 0.045 if terrain.startswith("smooth") else 0.02
     assert (speed >= floor).all(), speed
 
 
