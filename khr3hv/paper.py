@@ -57,7 +57,7 @@ class Size:
 
 
 SIZES = {
-    # 2 cores: about 12 minutes (docs/paper.md)
+    # 2 cores: 12.4 minutes measured (docs/paper.md)
     "default": Size(
         seeds=10,
         duration=20.0,

@@ -18,7 +18,7 @@ OUTPUTS = ("report.md", "analyzer_log_synthetic.csv", "sim_trace.npz")
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "reproduce",
-        help="the paper's figures and claims, simulated (about 12 min; --quick 2)",
+        help="the paper's figures and claims, simulated (about 12 min; --quick 1)",
         description="Simulate the paper's Figs. 3, 4, 5 and 6(f), the fall rate "
         "against roughness, and write DIR/report.md: every claim of the paper "
         "beside the value measured here.",
