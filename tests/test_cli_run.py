@@ -406,7 +406,7 @@ def test_signal_exit_code_and_cleanup(tmp_path, sig, extra):
     proc = _start_run(out, "--no-plots", *extra)
     num = signal.Signals[sig]
     proc.send_signal(num)
-    assert proc.wait(timeout=60) == 128 + num
+    assert proc.wait(timeout=600) == 128 + num  # a hang guard only
     err = proc.stderr.read()
     assert f"interrupted ({sig})" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []

@@ -854,50 +854,53 @@ def test_resume_reruns_a_damaged_chunk_before_any_work(
     assert same_table(a, pq.read_table(ref_out / sweep.EPISODES_FILE))
 
 
-def test_sweep_plot_rate_colours_span_zero_to_one(finished, tmp_path, monkeypatch):
+def _plot_spying(finished, tmp_path, monkeypatch, cls, name, seen, argv=()):
+    """sweep-plot a copy of the finished sweep, recording what `seen(args)`
+    returns for each call of cls.name (kept as it is)."""
     import shutil
-
-    import matplotlib.figure
 
     from khr3hv import cli
 
-    _, ref, _ = finished
     out = tmp_path / "out"
-    shutil.copytree(ref, out)
-    clims = []
-    real = matplotlib.figure.Figure.colorbar
+    shutil.copytree(finished[1], out)
+    calls = []
+    real = getattr(cls, name)
 
-    def spy(self, mappable, *a, **k):
-        clims.append(mappable.get_clim())
-        return real(self, mappable, *a, **k)
+    def spy(self, *a, **k):
+        calls.append(seen(a))
+        return real(self, *a, **k)
 
-    monkeypatch.setattr(matplotlib.figure.Figure, "colorbar", spy)
-    argv = ["sweep-plot", str(out), "--force"]
-    assert cli.main([*argv, "--metrics", "success_rate,speed_mean_mps"]) == 0
+    monkeypatch.setattr(cls, name, spy)
+    assert cli.main(["sweep-plot", str(out), "--force", *argv]) == 0
+    return calls
+
+
+def test_sweep_plot_rate_colours_span_zero_to_one(finished, tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    clims = _plot_spying(
+        finished,
+        tmp_path,
+        monkeypatch,
+        matplotlib.figure.Figure,
+        "colorbar",
+        lambda a: a[0].get_clim(),
+        ["--metrics", "success_rate,speed_mean_mps"],
+    )
     rate, speed = clims
     assert rate == (0.0, 1.0)  # every point may succeed: still 0..1, not 0.9..1.1
     assert speed != (0.0, 1.0)
 
 
 def test_sweep_plot_axes_carry_units_and_log_sampling(finished, tmp_path, monkeypatch):
-    import shutil
-
     import matplotlib.axes
 
-    from khr3hv import cli, sweep_plot
+    from khr3hv import sweep_plot
 
-    _, ref, _ = finished
-    out = tmp_path / "out"
-    shutil.copytree(ref, out)
-    labels = []
-    real = matplotlib.axes.Axes.set_xlabel
-
-    def spy(self, text, *a, **k):
-        labels.append(text)
-        return real(self, text, *a, **k)
-
-    monkeypatch.setattr(matplotlib.axes.Axes, "set_xlabel", spy)
-    assert cli.main(["sweep-plot", str(out), "--force"]) == 0
+    labels = _plot_spying(
+        finished, tmp_path, monkeypatch, matplotlib.axes.Axes, "set_xlabel",
+        lambda a: a[0],
+    )  # fmt: skip
     assert labels and all(lab == "terrain.stiffness [N/m]" for lab in labels)
     # which fields are drawn on a log axis
     spec = {
