@@ -77,6 +77,12 @@ class BalanceFields:
     calm_roughness: float = 0.002
     rough_roughness: float = 0.003
     roughness_decay: float = 0.8
+    # [m/s] a sensed gait whose gate is still shut after the wait's
+    # unloading shortens the swing leg on at this speed, up to the lift's
+    # top (UNLOAD): a swing foot propped on a bump held 3-4 N with the body
+    # upright and the stance foot at 0.69-0.72 V for 12-16 s (measured,
+    # non-smooth-hard seeds 13 and 39)
+    unload_speed: float = 0.01
 
     def check_balance(self) -> None:
         if self.balance not in BALANCE_MODES:
@@ -114,6 +120,10 @@ class BalanceFields:
             raise ValueError(
                 f"roughness_decay = {self.roughness_decay!r}: must be in [0, 1)"
             )
+        if not 0 < self.unload_speed <= 0.1:
+            raise ValueError(
+                f"unload_speed = {self.unload_speed!r}: must be in (0, 0.1] m/s"
+            )
         for f in ("ankle_rate_gain", "hip_rate_gain"):
             if not getattr(self, f) <= 1:
                 raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 1] s")
@@ -122,7 +132,7 @@ class BalanceFields:
 def accel_tilt(accel: np.ndarray) -> np.ndarray:
     """(nsim, 2) roll, pitch [rad] of the sensor from its specific force
     (nsim, 3) [m/s^2] at rest: gravity reads +g along the sensor's up axis.
-    Roll about x (left side up is negative), pitch about y (nose down
+    Roll about x (left side down is negative), pitch about y (nose down
     positive), as the ZYX angles of the sensor's attitude."""
     ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
     return np.stack([np.arctan2(ay, az), np.arctan2(-ax, np.hypot(ay, az))], -1)

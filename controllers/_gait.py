@@ -26,7 +26,7 @@ from khr3hv import robot
 from ._balance import Balance, BalanceFields
 
 # Phase codes (also logged as the controller's state).
-SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE, HOLD = range(10)
+SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE, HOLD, UNLOAD = range(11)
 PHASES = (
     "settle",
     "shift",
@@ -38,7 +38,9 @@ PHASES = (
     "done",
     "probe",
     "hold",
+    "unload",
 )
+WAITING = (WAIT, UNLOAD)  # the gait waits for its gate
 ROLL, LEAN, XL, XR, HL, HR, CROUCH = range(7)
 NPARAM = 7
 POSTURE_COLUMNS = {
@@ -256,7 +258,10 @@ class Sequencer(abc.ABC):
     each landed leg keeps its length (both legs re-centred) instead of being
     stretched back to the nominal height. A foot that reaches the probe's
     depth untouched is never loaded: the robot holds its stance (HOLD).
-    Otherwise DOWN ends on its clock at land_height.
+    Otherwise DOWN ends on its clock at land_height. With the balance layer
+    a sensed gait re-steps a lost foot (up to MAX_RETRIES) and, where the
+    gate is still shut after WAIT's unloading, shortens the swing leg on at
+    unload_speed to the lift's top (UNLOAD), the gate still deciding the lift.
     """
 
     sensed = False
@@ -344,6 +349,7 @@ class Sequencer(abc.ABC):
                 np.inf,
                 self._probe_time() if self.sensed else np.inf,
                 np.inf,
+                c.lift_height / c.unload_speed,
             ]
         )
         return table[self.phase]
@@ -367,7 +373,10 @@ class Sequencer(abc.ABC):
         dur = self._duration()
         elapsed = t - self.t0
         done = elapsed >= dur - 1e-9
-        wait = self.phase == WAIT
+        wait = np.isin(self.phase, WAITING)
+        # with the balance layer a sensed gait whose gate is still shut when
+        # the wait's unloading has run its course unloads on (UNLOAD)
+        unload = done & (self.phase == WAIT) & self.sensed & (self.balance is not None)
         # the gate is read in WAIT and, from `gate_from` of the shift on,
         # already in SHIFT: an open gate ends the shift's phase early and its
         # blend finishes during the lift
@@ -384,7 +393,7 @@ class Sequencer(abc.ABC):
             sw = (self.phase == SWING) & ~touch
             self.base_sum[sw] += v_sw[sw]
             self.base_n[sw] += 1
-        self._advance(done, t, touch)
+        self._advance(done, t, touch, unload & ~gate)
         dur = self.cdur
         with np.errstate(invalid="ignore", divide="ignore"):
             tau = np.clip((t - self.c0) / dur, 0.0, 1.0)
@@ -395,11 +404,13 @@ class Sequencer(abc.ABC):
         self.ctrl = self._targets(self.params)
         if self.balance is not None:
             self.ctrl = self.balance.correct(
-                self.ctrl, imu, t, self.params[:, LEAN], self.phase == WAIT
+                self.ctrl, imu, t, self.params[:, LEAN], np.isin(self.phase, WAITING)
             )
         return self.ctrl.copy()
 
-    def _advance(self, done: np.ndarray, t: float, touch: np.ndarray) -> None:
+    def _advance(
+        self, done: np.ndarray, t: float, touch: np.ndarray, unload: np.ndarray
+    ) -> None:
         c = self.config
         old = self.phase.copy()
         new = old.copy()
@@ -478,10 +489,21 @@ class Sequencer(abc.ABC):
         new[m] = WAIT
         r = rows[m]
         p1[r, sw_h[r]] = self.p1[r, sw_h[r]] + c.wait_unload
-        m = done & (old == WAIT)
+        # a swing foot still loaded after the wait's unloading (propped on a
+        # bump, the body upright): the swing leg shortens on at unload_speed
+        # up to the lift's usual top, and the gate still decides the lift
+        top = c.unload + c.wait_unload + c.lift_height
+        new[unload] = UNLOAD
+        r = rows[unload]
+        p1[r, sw_h[r]] = top
+        m = done & np.isin(old, WAITING)
         new[m] = LIFT
         r = rows[m]
-        p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height
+        up = self.params[r, sw_h[r]] + c.lift_height
+        # from UNLOAD the lift goes no higher than from a short wait
+        p1[r, sw_h[r]] = np.where(
+            old[r] == UNLOAD, np.maximum(self.params[r, sw_h[r]], top), up
+        )
         # single support: lean the upper body over the stance foot
         p1[r, LEAN] = np.where(self.stance[r] == LEFT, self.lean, -self.lean)
         m = done & (old == LIFT)
@@ -520,4 +542,4 @@ class Sequencer(abc.ABC):
             dur,
         )
         self.cdur = np.where(col, dur, self.cdur)
-        self.clin = np.where(col, (new == PROBE)[:, None], self.clin)
+        self.clin = np.where(col, np.isin(new, (PROBE, UNLOAD))[:, None], self.clin)

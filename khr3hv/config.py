@@ -390,7 +390,7 @@ UNITS: dict[str, str] = {
         ],
         "1",
     ),
-    "controller.probe_speed": "m/s",
+    **dict.fromkeys(["controller.probe_speed", "controller.unload_speed"], "m/s"),
     "controller.wait_integral_gain": "1/s",
     "adc.bits": "1",
     **dict.fromkeys(["adc.full_scale", "adc.noise"], "V"),

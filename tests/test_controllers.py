@@ -383,6 +383,57 @@ def test_gate_shut_shortens_the_swing_leg_then_holds():
     assert cfg.unload + cfg.wait_unload == pytest.approx(c.params[0, g.HR])
 
 
+def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
+    """balance = "imu": a gate still shut after the wait's unloading (a swing
+    foot propped on a bump) shortens the swing leg on at unload_speed up to
+    the lift's usual top (UNLOAD) and never lifts without the gate; once the
+    stance foot reads V_REF the lift goes no higher than from a short wait."""
+    c = controllers.make("table2", 2, {"balance": "imu"})
+    cfg = c.config
+    imu = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 9.81], (2, 1))
+    t = 0.0
+    while not (c.phase == g.WAIT).all():
+        c.step(np.full((2, 2), LOW), t, imu)
+        t += DT
+    t_wait = t
+    top = cfg.unload + cfg.wait_unload + cfg.lift_height
+    hs, phases = [], []
+    for _ in range(round((cfg.wait_unload_time + 3.0) / DT)):
+        c.step(np.full((2, 2), LOW), t, imu)
+        hs.append(c.params[0, g.HR])
+        phases.append(c.phase[0])
+        t += DT
+    phases, hs = np.array(phases), np.array(hs)
+    assert not np.isin(phases, (g.LIFT, g.SWING)).any()
+    k = int(np.argmax(phases == g.UNLOAD))  # the wait's clock ran out
+    assert k * DT == pytest.approx(cfg.wait_unload_time, abs=DT + 1e-9)
+    assert hs[k - 1] == pytest.approx(cfg.unload + cfg.wait_unload, abs=1e-4)
+    # linear at unload_speed, then held at the top
+    n = 50
+    assert (hs[k + n] - hs[k]) / (n * DT) == pytest.approx(cfg.unload_speed, rel=0.03)
+    assert hs.max() == pytest.approx(top, abs=1e-9) and hs[-1] == hs.max()
+    assert c.config.balance == "imu" and t - t_wait > cfg.wait_unload_time + 2.5
+    # the gate opens for sim 0 only: lift to the top, not above; sim 1 waits
+    v = np.full((2, 2), LOW)
+    v[0, g.LEFT] = HIGH
+    peak = 0.0
+    for _ in range(round((cfg.lift_time + cfg.swing_time) / DT)):
+        c.step(v, t, imu)
+        peak = max(peak, c.params[0, g.HR])
+        t += DT
+    assert c.phase[0] in (g.SWING, g.DOWN) and c.phase[1] == g.UNLOAD
+    assert peak == pytest.approx(top, abs=1e-9)
+    # without the layer the gait keeps the paper's wait: no UNLOAD
+    plain = controllers.make("table2", 1)
+    t = wait_all(plain)
+    for _ in range(round(3.0 / DT)):
+        plain.step(np.full((1, 2), LOW), t)
+        t += DT
+    assert plain.phase[0] == g.WAIT
+    with pytest.raises(ValueError, match="unload_speed"):
+        controllers.make("table2", 1, {"balance": "imu", "unload_speed": 0.0})
+
+
 def test_lean_meets_the_com_target():
     """The upper-body lean is solved from the model's centre of mass: with
     the other foot up, the CoM is com_target outboard of the stance ankle
