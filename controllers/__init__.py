@@ -9,12 +9,25 @@ docs/gait.md describes the algorithm and its parameters.
 """
 
 from ._balance import BALANCE_MODES, Balance, BalanceFields, TiltFilter, accel_tilt
-from ._base import Controller, config_class, make, make_config, names, register
+from ._base import (
+    Controller,
+    config_class,
+    controller_class,
+    forget_plugins,
+    make,
+    make_config,
+    names,
+    plugins,
+    register,
+    why_not,
+)
 from ._gait import (
     ANKLE_ROLL_MAX,
+    LEFT,
     NPARAM,
     PHASES,
     POSTURE_COLUMNS,
+    RIGHT,
     GaitConfig,
     Sequencer,
     leg_ik,
@@ -28,6 +41,8 @@ __all__ = [
     "BALANCE_MODES",
     "Balance",
     "BalanceFields",
+    "LEFT",
+    "RIGHT",
     "TiltFilter",
     "accel_tilt",
     "NPARAM",
@@ -41,10 +56,14 @@ __all__ = [
     "Table2",
     "Table2Config",
     "config_class",
+    "controller_class",
+    "forget_plugins",
     "leg_ik",
     "make",
     "make_config",
     "names",
+    "plugins",
     "register",
     "targets",
+    "why_not",
 ]

@@ -15,6 +15,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from khr3hv import plugins as _plugins
+
 
 @runtime_checkable
 class Controller(Protocol):
@@ -36,15 +38,19 @@ class Controller(Protocol):
 
 
 _REGISTRY: dict[str, tuple[type, type]] = {}
+_PLUGINS: list[_plugins.Plugin] | None = None  # entry points, checked
 
 
 def register(name: str, config_cls: type) -> Callable[[type], type]:
     """Class decorator: register a controller class under `name` with its
-    config dataclass."""
+    config dataclass (a frozen kw_only dataclass of its fields in SI)."""
 
     def deco(cls: type) -> type:
         if name in _REGISTRY:
-            raise ValueError(f"controller {name!r} is already registered")
+            owner = _REGISTRY[name][0].__module__
+            raise ValueError(f"controller {name!r} is already registered by {owner}")
+        if not (isinstance(config_cls, type) and dataclasses.is_dataclass(config_cls)):
+            raise TypeError(f"controller {name!r}: its config must be a dataclass")
         _REGISTRY[name] = (cls, config_cls)
         cls.name = name
         return cls
@@ -52,7 +58,34 @@ def register(name: str, config_cls: type) -> Callable[[type], type]:
     return deco
 
 
+def plugins() -> list[_plugins.Plugin]:
+    """The controllers other packages declare (entry points
+    `khr3hv.controllers`), loaded once; each checked to have registered its
+    entry point's name with the class it names."""
+    global _PLUGINS
+    if _PLUGINS is None:
+        _PLUGINS = []  # a plugin's module that looks a name up meanwhile
+        _PLUGINS = _plugins.checked(
+            "controllers",
+            lambda name, obj: _REGISTRY.get(name, (None,))[0] is obj,
+            "khr3hv.controllers.register(NAME, ConfigClass)",
+        )
+    return _PLUGINS
+
+
+def forget_plugins() -> None:
+    """Drop the plugins' registrations; the next lookup loads them again
+    (tests that install an entry point)."""
+    global _PLUGINS
+    for p in _PLUGINS or []:
+        if p.error is None:
+            _REGISTRY.pop(p.name, None)
+    _PLUGINS = None
+    _plugins.reload()
+
+
 def names() -> list[str]:
+    plugins()
     return sorted(_REGISTRY)
 
 
@@ -60,11 +93,27 @@ def config_class(name: str) -> type:
     return _lookup(name)[1]
 
 
+def controller_class(name: str) -> type:
+    return _lookup(name)[0]
+
+
+def why_not(name: str) -> str:
+    """Why `name` names no controller: a broken plugin's one line, or the
+    names allowed."""
+    for p in plugins():
+        if p.name == name and p.error is not None:
+            return p.message()
+    return f"unknown controller {name!r}; allowed: {names()}"
+
+
 def _lookup(name: str) -> tuple[type, type]:
+    plugins()
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValueError(f"unknown controller {name!r}; allowed: {names()}") from None
+        why = why_not(name)
+        broken = not why.startswith("unknown")
+        raise (_plugins.PluginError if broken else ValueError)(why) from None
 
 
 def make_config(name: str, config: Any = None, **overrides) -> Any:

@@ -26,6 +26,7 @@ COMMANDS: tuple[str, ...] = (
     "khr3hv.analyze_cmd",
     "khr3hv.fit_cmd",
     "khr3hv.reproduce_cmd",
+    "khr3hv.list_cmd",
 )
 
 

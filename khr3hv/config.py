@@ -266,7 +266,7 @@ def section_fields(section: str) -> list[str]:
 
     if section == "terrain":
         names = set()
-        for cls in terrains.KINDS.values():
+        for cls in terrains.kinds().values():
             names |= {f.name for f in dataclasses.fields(cls)}
         # base_dir is where a heightmap's image path is resolved from: set
         # by the loader from the file that names it, not a field to give
@@ -664,6 +664,9 @@ def _controller(c: dict, name_of: _Names) -> ControllerConfig:
 
     name = c.pop("name", DEFAULT_CONTROLLER)
     if name not in controllers.names():
+        why = controllers.why_not(name)
+        if not why.startswith("unknown"):  # a plugin that could not be loaded
+            raise ConfigError(f"{name_of('controller', 'name')} = {name!r}: {why}")
         raise ConfigError(
             f"{name_of('controller', 'name')} = {name!r} is unknown"
             f"{did_you_mean(name, controllers.names())}: must be one of "

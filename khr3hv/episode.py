@@ -86,7 +86,7 @@ class EpisodeResult:
 
     def per_episode(self) -> list[dict]:
         return [
-            {"seed": s, **{k: v[i].item() for k, v in self.metrics.items()}}
+            {"seed": s, **{k: _plain(v[i]) for k, v in self.metrics.items()}}
             for i, s in enumerate(self.seeds)
         ]
 
@@ -102,6 +102,11 @@ class EpisodeResult:
             "mean_step_s": float(np.nanmean(m["mean_step_s"])),
             "mean_transit_delay_s": float(np.nanmean(m["mean_transit_delay_s"])),
         }
+
+
+def _plain(x):
+    """A metric value as a Python scalar (the error is a str already)."""
+    return x.item() if hasattr(x, "item") else x
 
 
 def _terrain_list(config: EpisodeConfig, seeds: Sequence[int]) -> list:
@@ -180,6 +185,47 @@ UNSTABLE_WARNINGS = tuple(
 )
 
 
+class _ControllerGuard:
+    """Calls into a controller. One from another package that raises (made,
+    reset or stepped), and any that returns targets of the wrong shape or
+    not finite, fails its simulations with the error (`error`, and
+    `diverged` as a diverged one is) instead of stopping the batch with a
+    traceback; the built-ins' exceptions propagate (this package's bugs)."""
+
+    def __init__(self, name: str, nsim: int, nu: int):
+        self.name, self.shape = name, (nsim, nu)
+        cls = controllers.controller_class(name)
+        self.foreign = cls.__module__.split(".")[0] != "khr3hv"
+        self.error: str | None = None
+
+    def call(self, fn, *args):
+        try:
+            return fn(*args)
+        except Exception as e:
+            if not self.foreign:
+                raise
+            self.error = f"controller {self.name!r} raised {type(e).__name__}: {e}"
+            return None
+
+    def targets(self, fn, *args):
+        u = self.call(fn, *args)
+        if self.error is not None:
+            return None
+        u = np.asarray(u, dtype=float)
+        if u.shape != self.shape:
+            self.error = (
+                f"controller {self.name!r} returned targets of shape {u.shape}; "
+                f"expected (nsim, nu) = {self.shape}"
+            )
+            return None
+        if not np.isfinite(u).all():
+            self.error = (
+                f"controller {self.name!r} returned targets that are not finite"
+            )
+            return None
+        return u
+
+
 def _check(seeds: Sequence[int]) -> list[int]:
     """The seeds as ints, checked as the run field `seed` is."""
     seed = limit(RunConfig, "seed")
@@ -246,11 +292,17 @@ def run(
         perturb_root(qpos[i], root, s, config)
     batch.forward()
 
-    ctl = controllers.make(config.controller, nsim, config.controller_config)
     mcu = MCU(config.adc, nsim=nsim, nchannel=2, seed=seeds)
     imu = IMU(config.imu, nsim=nsim, seed=seeds)
-    v_ref = metric_v_ref(ctl.config)
-    ctrl[:] = ctl.reset()
+    errors = np.full(nsim, "", dtype=object)  # a controller's fault, per sim
+    guard = _ControllerGuard(config.controller, nsim, model.nu)
+    ctl_config = controllers.make_config(config.controller, config.controller_config)
+    cls = controllers.controller_class(config.controller)
+    ctl = guard.call(lambda: cls(nsim=nsim, config=ctl_config))
+    v_ref = metric_v_ref(ctl_config)
+    first = guard.targets(ctl.reset) if ctl is not None else None
+    if first is not None:
+        ctrl[:] = first
 
     def read():
         return foot_readings(sdata, sadr)
@@ -260,7 +312,10 @@ def run(
     tr = {} if trace else None
     alive = np.ones(nsim, bool)
     diverged = np.zeros(nsim, bool)
-    for k in range(nticks):
+    if guard.error is not None:  # the controller failed before the first tick
+        errors[:], diverged[:], alive[:] = guard.error, True, False
+        m.freeze(diverged)
+    for k in range(nticks if alive.any() else 0):
         t = k * period
         f, v = read()
         counts, volts = mcu.read(v)
@@ -271,7 +326,15 @@ def run(
             true = period_means(q0, q1, v0, v1, period)
         q0, v0 = q1, v1
         _, imu_si = imu.read(*true)
-        ctrl[:] = ctl.step(volts, t, imu_si)
+        u = guard.targets(ctl.step, volts, t, imu_si)
+        if u is None:
+            # every simulation this controller steps has failed with it
+            errors[alive] = guard.error
+            diverged |= alive
+            m.freeze(alive)
+            alive[:] = False
+            break
+        ctrl[:] = u
         m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8], alive)
         if on_tick is not None:
             on_tick(Tick(k, t, batch, f, v, counts, ctl.state(), alive, imu_si))
@@ -305,6 +368,7 @@ def run(
         alive &= ~diverged
     metrics = m.finish(x_start, xpos[:, torso, 0])
     metrics["diverged"] = diverged
+    metrics["error"] = errors
     metrics["warned"] = (batch.warning[:, :, 1] > 0).any(1) & ~diverged
     if tr is not None:
         tr = {n: np.stack(a) for n, a in tr.items()}

@@ -15,8 +15,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,11 +50,26 @@ class Size:
     @property
     def sim_seconds(self) -> float:
         """Simulated episode-seconds of the whole reproduction."""
+        return self.seconds_with(CONTROLLERS)
+
+    def seconds_with(self, controllers: Sequence[str]) -> float:
+        """sim_seconds with these controllers in the roughness comparison."""
         claims = len(PRESETS) * len(BALANCES) * self.seeds * self.duration
-        rough = (
-            len(self.amplitudes) * len(CONTROLLERS) * len(BALANCES) * self.rough_seeds
-        ) * self.rough_duration
+        combos = len(combinations(controllers))
+        rough = len(self.amplitudes) * combos * self.rough_seeds * self.rough_duration
         return claims + rough + 2 * 10.0  # + Fig. 6(f)'s two 10 s walks
+
+
+def combinations(controllers: Sequence[str]) -> list[tuple[str, str]]:
+    """(controller, balance) pairs: each with and without the balance layer
+    where its config has one (an installed controller may not)."""
+    from khr3hv import controllers as registry
+
+    out = []
+    for c in controllers:
+        fields = {f.name for f in dataclasses.fields(registry.config_class(c))}
+        out += [(c, b) for b in (BALANCES if "balance" in fields else ("none",))]
+    return out
 
 
 SIZES = {
@@ -105,13 +121,14 @@ class Runner:
 
 
 def gait_config(terrain, controller="table2", balance="none", duration=20.0):
-    from khr3hv import episode
+    from khr3hv import controllers, episode
     from khr3hv.mcu import ADCConfig
 
+    fields = {f.name for f in dataclasses.fields(controllers.config_class(controller))}
     return episode.EpisodeConfig(
         terrain=terrain,
         controller=controller,
-        controller_config={"balance": balance},
+        controller_config={"balance": balance} if "balance" in fields else None,
         adc=ADCConfig(noise=ADC_NOISE),
         duration=duration,
     )
@@ -396,13 +413,18 @@ def fig6f(path: Path, out_dir: Path, runner: Runner) -> dict:
 # -- roughness ------------------------------------------------------------------
 
 
-def roughness(runner: Runner, size: Size, preset: str = "non-smooth-hard") -> dict:
+def roughness(
+    runner: Runner,
+    size: Size,
+    preset: str = "non-smooth-hard",
+    controllers: Sequence[str] = CONTROLLERS,
+) -> dict:
     """(controller, balance) -> fall rate at each RMS height of size.amplitudes
     on the preset's height field with only its RMS height varied."""
     from khr3hv import terrains
 
     base = terrains.get(preset)
-    rate = {(c, b): [] for c in CONTROLLERS for b in BALANCES}
+    rate = {k: [] for k in combinations(controllers)}
     for amp in size.amplitudes:
         ground = terrains.replace(
             base, amplitude=amp * 1e-3, height_range=max(0.02, 6 * amp * 1e-3)
@@ -438,6 +460,9 @@ def fig_roughness(
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     marks = {"table2": "o-", "open-loop": "s--"}
+    others = iter(("^-.", "v:", "D-.", "P:") * 4)  # installed controllers
+    for c in dict.fromkeys(c for c, _ in rate):
+        marks.setdefault(c, next(others))
     for (ctl, bal), r in rate.items():
         label = ctl + (" + IMU balance" if bal == "imu" else "")
         (line,) = ax.plot(amps, 100 * np.array(r), marks[ctl], label=label)
@@ -631,11 +656,13 @@ def reproduce(
     nthread: int = 0,
     progress=None,
     stage: Callable[[str], None] | None = None,
+    controllers: Sequence[str] = CONTROLLERS,
 ) -> dict:
     """Everything into out_dir (which must exist and be empty): the figures,
-    the synthetic analyzer log, report.md. Returns the measured values."""
+    the synthetic analyzer log, report.md. Returns the measured values.
+    `controllers` are compared in the fall rate against roughness."""
     out_dir = Path(out_dir)
-    runner = Runner(size.sim_seconds, nthread, progress)
+    runner = Runner(size.seconds_with(controllers), nthread, progress)
     say = stage or (lambda s: None)
     r: dict = {}
     say("Fig. 3: the sensor against its closed form")
@@ -649,8 +676,9 @@ def reproduce(
     r["fig5"] = fig5(out_dir / FIGURES[2], r["runs"])
     say("Fig. 6(f): the analyzer on a log and on a simulated run")
     r["fig6f"] = fig6f(out_dir / FIGURES[3], out_dir, runner)
-    say(f"fall rate against RMS height: {len(size.amplitudes)} heights x 4")
-    r["roughness"] = roughness(runner, size)
+    combos = len(combinations(controllers))
+    say(f"fall rate against RMS height: {len(size.amplitudes)} heights x {combos}")
+    r["roughness"] = roughness(runner, size, controllers=controllers)
     fig_roughness(
         out_dir / FIGURES[4],
         list(size.amplitudes),

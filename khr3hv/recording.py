@@ -20,6 +20,9 @@ Entities (timeline `sim_time`, docs/cli.md):
     imu/gyro, imu/accel          the MCU's torso IMU samples [rad/s], [m/s^2]
     imu/tilt                     the balance layer's roll and pitch [rad]
     controller/{phase,stance,steps}, controller/events (TextLog)
+    controller/<name>            every other number the controller's state()
+                                 gives per simulation (the balance layer's
+                                 corrections, a plugin's own state)
     episode/final_torso_pos      torso position after the last step
     scenario                     resolved scenario (JSON), static
 """
@@ -141,6 +144,11 @@ class Recorder:
                 ]
             ),
         }
+        # the rest of the controller's state: one number per simulation each
+        # (docs/controllers.md), logged as controller/<name>
+        for k, v in tick.controller.items():
+            if k not in _STATE_LOGGED and np.ndim(v) == 1 and len(v) > i:
+                row[f"state/{k}"] = float(v[i])
         for k, v in row.items():
             b.setdefault(k, []).append(v)
         if self.log is not None:
@@ -185,6 +193,11 @@ class Recorder:
         out["foot_x"] = out["xpos"][:, self.feet, 0]
         out["torso_pos"] = out["xpos"][:, self.torso]
         return out
+
+
+# controller state the recording logs in its own panels (the rest goes to
+# controller/<name>); `closing` is the gait's internal flag
+_STATE_LOGGED = {"phase", "stance", "steps", "closing", "tilt_roll", "tilt_pitch"}
 
 
 def _wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
@@ -521,6 +534,9 @@ class RerunLog:
         scalars("torso/zaxis", a["torso_zaxis"])
         for q in ("phase", "stance", "steps"):
             scalars(f"controller/{q}", a[q].astype(np.float64))
+        for q in a:
+            if q.startswith("state/") and len(a[q]) == n:
+                scalars(f"controller/{q[6:]}", a[q].astype(np.float64))
         scalars("imu/gyro", a["imu"][:, :3])
         scalars("imu/accel", a["imu"][:, 3:])
         if np.isfinite(a["tilt"]).any():

@@ -37,6 +37,14 @@ def register(subparsers) -> None:
     p.add_argument(
         "--force", action="store_true", help="replace an earlier reproduction in DIR"
     )
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="also compare this installed controller (`khr3hv list`) in the fall "
+        "rate against roughness; repeatable",
+    )
     p.set_defaults(func=handle)
 
 
@@ -76,6 +84,17 @@ def handle(args) -> int:
     out = Path(args.out or ("runs/paper-quick" if args.quick else "runs/paper"))
     if args.threads < 0:
         return error("reproduce", f"--threads = {args.threads}: must be >= 0")
+    from khr3hv import controllers
+
+    extra = list(
+        dict.fromkeys(c for c in args.controller if c not in paper.CONTROLLERS)
+    )
+    for name in extra:
+        if name not in controllers.names():
+            return error(
+                "reproduce", f"--controller {name!r}: {controllers.why_not(name)}"
+            )
+    compared = (*paper.CONTROLLERS, *extra)
     try:
         _check_out(out, args.force)
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -86,13 +105,14 @@ def handle(args) -> int:
     size = paper.SIZES[label]
     tmp = out.with_name(f".{out.name}.partial-{os.getpid()}")
     command = "khr3hv reproduce" + (" --quick" if args.quick else "")
+    command += "".join(f" --controller {c}" for c in extra)
     print(
-        f"khr3hv reproduce ({label}): {size.sim_seconds / 60:.0f} simulated "
+        f"khr3hv reproduce ({label}): {size.seconds_with(compared) / 60:.0f} simulated "
         f"episode-minutes -> {out}",
         file=sys.stderr,
     )
     prog = Progress(
-        size.sim_seconds,
+        size.seconds_with(compared),
         lambda p: f"{p.done:6.0f} / {p.total:.0f} episode-s",
         every=10.0,
         prefix="  ",
@@ -106,6 +126,7 @@ def handle(args) -> int:
             nthread=args.threads,
             progress=prog,
             stage=lambda s: print(f"  {s}", file=sys.stderr, flush=True),
+            controllers=compared,
         )
         prog.finish()
         text = paper.report(r, size, label, command, time.monotonic() - t0)

@@ -100,6 +100,8 @@ def _execute(args, sc: Scenario, out: Path, prog) -> int:
         return cannot_write("run", f"the output {str(out)!r}", e)
     print(format_table(s))
     print(f"  wrote {out}/: {', '.join(s['files'])}")
+    if s.get("error"):  # the run stopped there; what it did is written
+        return error("run", f"{s['error']}; the simulation stopped there") and 1
     return 0
 
 

@@ -59,7 +59,7 @@ def options() -> dict[str, Option]:
     out = {
         "terrain": Option("--terrain", "terrain", "terrain preset name or .toml file"),
         "controller": Option(
-            "--controller", "controller.name", "controller name (table2, open-loop)"
+            "--controller", "controller.name", "controller name (`khr3hv list`; table2)"
         ),
         "v_ref": Option(
             "--v-ref", "controller.v_ref", "table2 threshold V_REF [V]", float
@@ -364,6 +364,7 @@ def execute(
             **summary_from_metrics(m),
             "diverged": bool(m["diverged"]),
             "warned": bool(m["warned"]),
+            "error": m["error"] or None,
             "sim_duration_s": float(sc.config.duration),
             "wall_time_s": wall,
             "versions": versions(),

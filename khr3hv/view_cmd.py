@@ -10,7 +10,6 @@ import sys
 from khr3hv.cli import error
 
 ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
-POLICIES = ("table2", "open-loop", "random")
 
 
 def register(subparsers) -> None:
@@ -25,7 +24,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="first episode's seed")
     p.add_argument(
-        "--policy", default="table2", choices=POLICIES, help="who acts (table2)"
+        "--policy",
+        default="table2",
+        help="who acts: a controller (`khr3hv list`; table2) or random",
     )
     p.add_argument(
         "--duration",
@@ -64,12 +65,15 @@ def handler(args: argparse.Namespace) -> int:
     if problem:
         print(f"khr3hv view: error: {problem}", file=sys.stderr)
         return 2
-    from khr3hv import config
+    from khr3hv import config, controllers
 
     try:  # named as the option, before dm_control and a window are set up
         config.load({}, {"terrain": args.terrain}, labels={"terrain": "--terrain"})
     except config.ConfigError as e:
         return error("view", str(e))
+    if args.policy != "random" and args.policy not in controllers.names():
+        why = controllers.why_not(args.policy)
+        return error("view", f"--policy {args.policy!r}: {why}, or 'random'")
     from khr3hv import envs
 
     try:

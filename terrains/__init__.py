@@ -22,9 +22,9 @@ from ._core import (
     Slope,
     Steps,
     Terrain,
-    from_dict,
     replace,
 )
+from ._kinds import forget_plugins, from_dict, kind_class, kinds, plugins, register
 from ._registry import (
     PRESETS,
     differing_fields,
@@ -52,7 +52,12 @@ __all__ = [
     "Steps",
     "Terrain",
     "differing_fields",
+    "forget_plugins",
     "from_dict",
+    "kind_class",
+    "kinds",
+    "plugins",
+    "register",
     "from_table",
     "get",
     "load_toml",

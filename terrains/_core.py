@@ -127,9 +127,9 @@ class Terrain:
         self.center = _check_pair(c, "center", self.center, positive=False)
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise _bad(c, "seed", self.seed, "an integer")
-        self._check()
+        self.validate()
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         """Geometry fields; subclasses override."""
 
     # -- scene interface ---------------------------------------------------
@@ -173,11 +173,11 @@ class Terrain:
 
     # -- geometry, in world coordinates; subclasses override ----------------
 
-    def _boxes(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    def boxes(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
         """(centre, half sizes, pitch [rad] about y) of each box."""
         return [self._base_box(*self._xrange())]
 
-    def _heights(self) -> tuple[np.ndarray, float] | None:
+    def heights(self) -> tuple[np.ndarray, float] | None:
         """(heights (ny, nx) [m] over extent, vertical range [m]) or None."""
         return None
 
@@ -224,7 +224,7 @@ class Rough(Terrain):
     height_range: float = 0.02
     flat_start: float = 0.05
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         c = type(self).__name__
         x1 = self.center[0] + self.extent[0] / 2
         if not (0 <= self.flat_start <= x1):
@@ -283,7 +283,7 @@ class Rough(Terrain):
         half = self.height_range / 2
         return np.clip(h, -half, half)
 
-    def _boxes(self):
+    def boxes(self):
         return []
 
     def surface_grid(self) -> np.ndarray:
@@ -295,7 +295,7 @@ class Rough(Terrain):
             h = h * (u * u * (3 - 2 * u))[None, :]
         return h
 
-    def _heights(self):
+    def heights(self):
         return self.surface_grid(), self.height_range
 
 
@@ -310,7 +310,7 @@ class Steps(Terrain):
     count: int = 3
     start_x: float = 0.15
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         c = type(self).__name__
         if not (-0.1 <= self.height <= 0.1) or self.height == 0:
             raise _bad(c, "height", self.height, "in [-0.1, 0.1] m, not 0")
@@ -327,7 +327,7 @@ class Steps(Terrain):
                 f"such that all steps lie inside x in ({x0:g}, {x1:g}) m",
             )
 
-    def _boxes(self):
+    def boxes(self):
         x0, x1 = self._xrange()
         out = [self._base_box(x0, self.start_x)]
         lo = min(0.0, self.count * self.height)
@@ -355,7 +355,7 @@ class Obstacles(Terrain):
     height: tuple[float, float] = (0.002, 0.008)
     clear_radius: float = 0.1
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         c = type(self).__name__
         if not (isinstance(self.count, int) and 0 <= self.count <= 1000):
             raise _bad(c, "count", self.count, "an integer in [0, 1000]")
@@ -373,8 +373,8 @@ class Obstacles(Terrain):
                 f"in [0, {min(self.extent) / 2:g}) m",
             )
 
-    def _boxes(self):
-        out = super()._boxes()
+    def boxes(self):
+        out = super().boxes()
         rng = np.random.default_rng(self.seed)
         x0, x1 = self._xrange()
         y0 = self.center[1] - self.extent[1] / 2
@@ -403,7 +403,7 @@ class Slope(Terrain):
     angle: float = math.radians(5.0)
     start_x: float = 0.15
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         c = type(self).__name__
         if not (-0.5 <= self.angle <= 0.5):
             raise _bad(c, "angle", self.angle, "in [-0.5, 0.5] rad")
@@ -411,7 +411,7 @@ class Slope(Terrain):
         if not (x0 < self.start_x < x1):
             raise _bad(c, "start_x", self.start_x, f"in ({x0:g}, {x1:g}) m")
 
-    def _boxes(self):
+    def boxes(self):
         x0, x1 = self._xrange()
         length = (x1 - self.start_x) / math.cos(self.angle)
         t = PLATE_THICKNESS / 2
@@ -433,7 +433,7 @@ class HeightMap(Terrain):
     height_scale: float = 0.01
     base_dir: str = ""
 
-    def _check(self) -> None:
+    def validate(self) -> None:
         c = type(self).__name__
         if not (0 < self.height_scale <= 10):
             raise _bad(c, "height_scale", self.height_scale, "in (0, 10] m")
@@ -468,10 +468,10 @@ class HeightMap(Terrain):
         out["path"] = str(self.resolved_path())
         return out
 
-    def _boxes(self):
+    def boxes(self):
         return []
 
-    def _heights(self):
+    def heights(self):
         h = self.height_grid()
         return h, max(2 * float(np.abs(h).max()), 1e-6)
 
@@ -489,7 +489,7 @@ class _Builder:
     def build(self, feet: list[str]) -> None:
         t = self.t
         body = self.spec.worldbody
-        for i, (c, h, pitch) in enumerate(t._boxes()):
+        for i, (c, h, pitch) in enumerate(t.boxes()):
             quat = [math.cos(pitch / 2), 0, -math.sin(pitch / 2), 0]
             self._geom(
                 body,
@@ -499,7 +499,7 @@ class _Builder:
                 size=h,
                 quat=quat,
             )
-        hf = t._heights()
+        hf = t.heights()
         if hf is not None:
             self._hfield(body, *hf)
         if feet:
@@ -606,34 +606,6 @@ KINDS: dict[str, type[Terrain]] = {
 }
 
 
-def from_dict(d: dict, *, where: str = "terrain", base_dir: str = "") -> Terrain:
-    """A terrain from a dict: 'kind' and the dataclass fields."""
-    d = dict(d)
-    kind = d.pop("kind", None)
-    if kind not in KINDS:
-        raise ValueError(f"{where}: kind = {kind!r} is not one of {sorted(KINDS)}")
-    cls = KINDS[kind]
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(d) - names)
-    if unknown:
-        raise ValueError(
-            f"{where}: unknown field(s) {unknown} for kind {kind!r}; "
-            f"allowed: {sorted(names)}"
-        )
-    from khr3hv.fields import check_numbers
-
-    check_numbers(cls, d, f"{where}: ")
-    for k, v in d.items():
-        if isinstance(v, list):
-            d[k] = tuple(v)
-    if cls is HeightMap and base_dir and "base_dir" not in d:
-        d["base_dir"] = base_dir
-    try:
-        return cls(**d)
-    except TypeError as e:
-        raise ValueError(f"{where}: {e}") from None
-
-
 def replace(t: Terrain, **changes: Any) -> Terrain:
     """A copy of t with fields changed (validated again)."""
     return dataclasses.replace(t, **changes)
@@ -648,6 +620,5 @@ __all__ = [
     "Slope",
     "Steps",
     "Terrain",
-    "from_dict",
     "replace",
 ]

@@ -11,7 +11,8 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from ._core import Flat, Obstacles, Rough, Slope, Steps, Terrain, from_dict, replace
+from ._core import Flat, Obstacles, Rough, Slope, Steps, Terrain, replace
+from ._kinds import from_dict
 
 # Paper's grounds (docs/terrains.md gives the reasoning).
 HARD = dict(stiffness=1e5, damping=750.0, plate_mass=0.5)

@@ -139,14 +139,14 @@ def test_seeds():
     a = T.Rough(seed=1).height_grid()
     assert np.array_equal(a, T.Rough(seed=1).height_grid())
     assert not np.allclose(a, T.Rough(seed=2).height_grid())
-    o1 = T.Obstacles(seed=1)._boxes()
+    o1 = T.Obstacles(seed=1).boxes()
     assert all(
         np.array_equal(p[0], q[0])
-        for p, q in zip(o1, T.Obstacles(seed=1)._boxes(), strict=True)
+        for p, q in zip(o1, T.Obstacles(seed=1).boxes(), strict=True)
     )
     assert not all(
         np.array_equal(p[0], q[0])
-        for p, q in zip(o1, T.Obstacles(seed=2)._boxes(), strict=True)
+        for p, q in zip(o1, T.Obstacles(seed=2).boxes(), strict=True)
     )
 
 
@@ -183,7 +183,7 @@ def test_slope_and_obstacles_geometry():
     m = block_scene(t, xy=(-0.2, 0.045))
     assert surface_z(m, 0.45, 0.045) == pytest.approx(0.3 * math.tan(0.1), abs=1e-6)
     o = T.Obstacles(count=10, seed=4, stiffness=1e5, damping=750.0, plate_mass=0.5)
-    tops = [c[2] + h[2] for c, h, _ in o._boxes()[1:]]
+    tops = [c[2] + h[2] for c, h, _ in o.boxes()[1:]]
     assert len(tops) == 10 and min(tops) >= 0.002 and max(tops) <= 0.008
 
 

@@ -22,7 +22,7 @@ from khr3hv import config
 from khr3hv.cli import did_you_mean
 from khr3hv.fields import number
 
-FORMAT = 2
+FORMAT = 3
 TOP_KEYS = ("episodes_per_point", "chunk_size", "base", "grid", "random")
 RANDOM_KEYS = ("min", "max", "log", "int", "choices")
 MAX_EPISODES = 10_000_000

@@ -32,6 +32,7 @@ METRICS = (
     ("peak_force_r_n", "float64"),
     ("diverged", "bool"),
     ("warned", "bool"),
+    ("error", "string"),  # a controller's fault ("" none); such a run diverged
 )
 
 

@@ -1,0 +1,61 @@
+"""`khr3hv list`: the controllers, terrain kinds and terrain presets this
+installation can name, and the package each comes from (the built-ins, or
+another package's entry point: khr3hv.plugins)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from khr3hv.cli import error
+
+
+def _rows(registered: list[str], found, builtin_of) -> list[tuple[str, str]]:
+    by_name = {p.name: p for p in found if p.error is None}
+    out = []
+    for n in registered:
+        p = by_name.get(n)
+        out.append((n, f"{p.package} ({p.value})" if p else builtin_of(n)))
+    return out
+
+
+def handle(args: argparse.Namespace) -> int:
+    from khr3hv import controllers, terrains
+
+    c_found, t_found = controllers.plugins(), terrains.plugins()
+    sections = [
+        ("controllers", _rows(controllers.names(), c_found, lambda n: "built-in")),
+        (
+            "terrain kinds",
+            _rows(sorted(terrains.kinds()), t_found, lambda n: "built-in"),
+        ),
+        ("terrain presets", [(n, "built-in") for n in terrains.names()]),
+    ]
+    for title, rows in sections:
+        print(f"{title}:")
+        w = max(len(n) for n, _ in rows)
+        for n, where in rows:
+            print(f"  {n:<{w}}  {where}")
+    broken = [p for p in (*c_found, *t_found) if p.error is not None]
+    for p in broken:
+        error("list", p.message())
+    if broken:
+        print(
+            f"{len(broken)} plugin(s) could not be loaded; the others work",
+            file=sys.stderr,
+        )
+        return 2
+    return 0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "list",
+        help="the controllers and terrains installed, and from which package",
+        description="List the controllers, terrain kinds and presets that "
+        "scenarios, sweeps and the walk environment can name: the built-ins "
+        "and those other packages declare in the entry-point groups "
+        "khr3hv.controllers and khr3hv.terrains. Exits 2 if a plugin could "
+        "not be loaded.",
+    )
+    p.set_defaults(func=handle)
