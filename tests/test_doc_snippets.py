@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from _site import install_project
 
 ROOT = Path(__file__).parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -108,7 +109,11 @@ SKIPS = [
 LONG: set[str] = {
     "khr3hv reproduce --out runs/paper",
     "khr3hv reproduce --quick --out runs/quick",
+    "khr3hv sweep examples/reflex_controller/vs_table2.toml --out runs/vs-table2",
 }
+# `pip install ./examples/PKG` (docs/controllers.md): installed for the
+# document's later commands into a site directory on their PYTHONPATH
+EXAMPLE_INSTALL = re.compile(r"(\S*/)?pip install \./examples/(\w+)$")
 
 
 def shell_blocks(path: Path) -> list[tuple[int, list[str]]]:
@@ -173,6 +178,8 @@ def shell_commands(lines: list[str]) -> list[tuple[str, str | None]]:
 
 
 def skip_reason(cmd: str) -> str | None:
+    if EXAMPLE_INSTALL.match(cmd):
+        return None
     if cmd in LONG:
         return "long"
     for pattern, reason in SKIPS:
@@ -221,6 +228,7 @@ def test_shell_commands_found_and_skips_few():
         for name, c in cmds
         if skip_reason(c) is None
         and not re.match(r"(\S*/)?khr3hv |\.venv/bin/python scripts/", c)
+        and not EXAMPLE_INSTALL.match(c)
     ]
     assert not unknown, f"commands the test does not know how to run: {unknown}"
     skipped = [(name, c, skip_reason(c)) for name, c in cmds if skip_reason(c)]
@@ -252,6 +260,13 @@ def test_doc_shell_commands_run(name, tmp_path):
         reason = skip_reason(cmd)
         if reason:
             skipped.append(f"line {line}: {cmd} ({reason})")
+            continue
+        m = EXAMPLE_INSTALL.match(cmd)
+        if m:
+            site = install_project(tmp_path / "site", ROOT / "examples" / m.group(2))
+            path = [str(site), env.get("PYTHONPATH", "")]
+            env["PYTHONPATH"] = os.pathsep.join(filter(None, path))
+            ran += 1
             continue
         r = subprocess.run(
             _argv(cmd),

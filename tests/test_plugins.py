@@ -10,12 +10,12 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _site import install, install_project
 
 from khr3hv import cli, config, controllers, episode, sweep, terrains
 
@@ -23,29 +23,8 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "examples" / "reflex_controller"
 
 
-def install(site: Path, dist: str, modules: dict[str, str], groups: dict) -> Path:
-    """Write modules and a dist-info declaring `groups` ({group: {name:
-    "module:Class"}}) into site, as pip would."""
-    site.mkdir(parents=True, exist_ok=True)
-    for name, text in modules.items():
-        (site / f"{name}.py").write_text(textwrap.dedent(text))
-    info = site / f"{dist.replace('-', '_')}-0.1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(
-        f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1.0\n"
-    )
-    eps = "".join(
-        f"[{g}]\n" + "".join(f"{n} = {v}\n" for n, v in names.items()) + "\n"
-        for g, names in groups.items()
-    )
-    (info / "entry_points.txt").write_text(eps)
-    return site
-
-
 def install_example(site: Path) -> Path:
-    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
-    mod = (EXAMPLE / "khr3hv_reflex.py").read_text()
-    return install(site, meta["name"], {"khr3hv_reflex": mod}, meta["entry-points"])
+    return install_project(site, EXAMPLE)
 
 
 @pytest.fixture
