@@ -73,7 +73,7 @@ def combinations(controllers: Sequence[str]) -> list[tuple[str, str]]:
 
 
 SIZES = {
-    # 2 cores: 12.4 minutes measured (docs/paper.md)
+    # 2 cores: 12.2 minutes measured (docs/paper.md)
     "default": Size(
         seeds=10,
         duration=20.0,
