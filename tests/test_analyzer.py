@@ -48,19 +48,60 @@ def test_parse_row_rejects(line):
     assert analyzer.parse_row(line) is None
 
 
-def _play(master, chunks, *, close=True, delay=0.002):
+# generous bounds on waits for the other side (a hang guard, not a timing)
+HANG_S = 600.0
+
+
+def _play(master, chunks, *, opened, close=True, done=None, delay=0.002):
+    """Write chunks to the pty's master once the port is open (pyserial
+    flushes the input when it opens it), then, if close, close the master
+    once done() says the reader has everything it should."""
+
     def run():
-        time.sleep(0.3)  # pyserial flushes the input when it opens the port
+        assert opened.wait(HANG_S), "the port was never opened"
         for c in chunks:
             os.write(master, c)
             time.sleep(delay)
-        time.sleep(0.3)
         if close:
+            end = time.monotonic() + HANG_S
+            while done is not None and not done() and time.monotonic() < end:
+                time.sleep(0.01)
             os.close(master)
 
     th = threading.Thread(target=run, daemon=True)
     th.start()
     return th
+
+
+class _Port:
+    """What the test sees of analyzer.record's serial port: `opened` is set
+    once it is open, `chunks` holds every readline() result so far."""
+
+    def __init__(self):
+        self.opened, self.chunks = threading.Event(), []
+
+
+@pytest.fixture
+def port(monkeypatch):
+    import serial
+
+    seen, real = _Port(), serial.Serial
+
+    def watched(*a, **kw):
+        ser = real(*a, **kw)
+        read = ser.readline
+
+        def readline(*b, **k):
+            chunk = read(*b, **k)
+            seen.chunks.append(chunk)
+            return chunk
+
+        ser.readline = readline
+        seen.opened.set()
+        return ser
+
+    monkeypatch.setattr(serial, "Serial", watched)
+    return seen
 
 
 def _pty():
@@ -69,10 +110,12 @@ def _pty():
     return master, slave, os.ttyname(slave)
 
 
-def test_record_normal_stream(tmp_path):
+def test_record_normal_stream(tmp_path, port):
     lines, rows = _fixture_rows()
     master, slave, name = _pty()
-    th = _play(master, [(s + "\r\n").encode() for s in lines], close=False)
+    th = _play(
+        master, [(s + "\r\n").encode() for s in lines], opened=port.opened, close=False
+    )
     out = tmp_path / "rec.csv"
     stats = analyzer.record(name, out, max_rows=len(rows), timeout=0.1)
     th.join()
@@ -86,7 +129,7 @@ def test_record_normal_stream(tmp_path):
     np.testing.assert_allclose(np.diff(log.t), 0.01, atol=1e-9)
 
 
-def test_record_malformed_and_disconnect(tmp_path):
+def test_record_malformed_and_disconnect(tmp_path, port):
     lines, rows = _fixture_rows()
     garbage = [b"\xff\xfe\x00garbage\n", b"12,34\n", b"1,2,3,4\n", b"9,9,5000\n"]
     chunks = [(s + "\n").encode() for s in lines[:52]]
@@ -96,9 +139,12 @@ def test_record_malformed_and_disconnect(tmp_path):
     chunks.append(b"4294,1")  # cut off by the disconnect
     master, slave, name = _pty()
     os.close(slave)
-    th = _play(master, chunks)
-    out = tmp_path / "rec.csv"
     got = []
+    # the master closes once the reader has had the last, cut-off line
+    th = _play(
+        master, chunks, opened=port.opened, done=lambda: b"4294,1" in port.chunks
+    )
+    out = tmp_path / "rec.csv"
     stats = analyzer.record(name, out, timeout=0.05, on_row=lambda *a: got.append(a))
     th.join()
     assert stats.disconnected and "lost" in stats.error
