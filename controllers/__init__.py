@@ -11,6 +11,7 @@ docs/gait.md describes the algorithm and its parameters.
 from ._balance import BALANCE_MODES, Balance, BalanceFields, TiltFilter, accel_tilt
 from ._base import (
     Controller,
+    broken,
     config_class,
     controller_class,
     forget_plugins,
@@ -55,6 +56,7 @@ __all__ = [
     "Sequencer",
     "Table2",
     "Table2Config",
+    "broken",
     "config_class",
     "controller_class",
     "forget_plugins",

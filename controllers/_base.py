@@ -97,13 +97,16 @@ def controller_class(name: str) -> type:
     return _lookup(name)[0]
 
 
+def broken(name: str) -> _plugins.Plugin | None:
+    """The plugin that should have registered `name` and could not."""
+    return next((p for p in plugins() if p.name == name and p.error), None)
+
+
 def why_not(name: str) -> str:
     """Why `name` names no controller: a broken plugin's one line, or the
     names allowed."""
-    for p in plugins():
-        if p.name == name and p.error is not None:
-            return p.message()
-    return f"unknown controller {name!r}; allowed: {names()}"
+    p = broken(name)
+    return p.message() if p else f"unknown controller {name!r}; allowed: {names()}"
 
 
 def _lookup(name: str) -> tuple[type, type]:
@@ -111,9 +114,8 @@ def _lookup(name: str) -> tuple[type, type]:
     try:
         return _REGISTRY[name]
     except KeyError:
-        why = why_not(name)
-        broken = not why.startswith("unknown")
-        raise (_plugins.PluginError if broken else ValueError)(why) from None
+        error = _plugins.PluginError if broken(name) else ValueError
+        raise error(why_not(name)) from None
 
 
 def make_config(name: str, config: Any = None, **overrides) -> Any:

@@ -664,9 +664,11 @@ def _controller(c: dict, name_of: _Names) -> ControllerConfig:
 
     name = c.pop("name", DEFAULT_CONTROLLER)
     if name not in controllers.names():
-        why = controllers.why_not(name)
-        if not why.startswith("unknown"):  # a plugin that could not be loaded
-            raise ConfigError(f"{name_of('controller', 'name')} = {name!r}: {why}")
+        p = controllers.broken(name)
+        if p is not None:  # a plugin that could not be loaded
+            raise ConfigError(
+                f"{name_of('controller', 'name')} = {name!r}: {p.message()}"
+            )
         raise ConfigError(
             f"{name_of('controller', 'name')} = {name!r} is unknown"
             f"{did_you_mean(name, controllers.names())}: must be one of "

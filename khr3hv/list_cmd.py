@@ -10,13 +10,18 @@ import sys
 from khr3hv.cli import error
 
 
-def _rows(registered: list[str], found, builtin_of) -> list[tuple[str, str]]:
+def _rows(registered: list[str], found) -> list[tuple[str, str]]:
+    """(name, where it comes from) for each registered name."""
     by_name = {p.name: p for p in found if p.error is None}
-    out = []
-    for n in registered:
-        p = by_name.get(n)
-        out.append((n, f"{p.package} ({p.value})" if p else builtin_of(n)))
-    return out
+    return [
+        (
+            n,
+            f"{by_name[n].package} ({by_name[n].value})"
+            if n in by_name
+            else "built-in",
+        )
+        for n in registered
+    ]
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -24,11 +29,8 @@ def handle(args: argparse.Namespace) -> int:
 
     c_found, t_found = controllers.plugins(), terrains.plugins()
     sections = [
-        ("controllers", _rows(controllers.names(), c_found, lambda n: "built-in")),
-        (
-            "terrain kinds",
-            _rows(sorted(terrains.kinds()), t_found, lambda n: "built-in"),
-        ),
+        ("controllers", _rows(controllers.names(), c_found)),
+        ("terrain kinds", _rows(sorted(terrains.kinds()), t_found)),
         ("terrain presets", [(n, "built-in") for n in terrains.names()]),
     ]
     for title, rows in sections:

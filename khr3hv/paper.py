@@ -63,13 +63,18 @@ class Size:
 def combinations(controllers: Sequence[str]) -> list[tuple[str, str]]:
     """(controller, balance) pairs: each with and without the balance layer
     where its config has one (an installed controller may not)."""
-    from khr3hv import controllers as registry
-
     out = []
     for c in controllers:
-        fields = {f.name for f in dataclasses.fields(registry.config_class(c))}
-        out += [(c, b) for b in (BALANCES if "balance" in fields else ("none",))]
+        out += [(c, b) for b in (BALANCES if _has_balance(c) else ("none",))]
     return out
+
+
+def _has_balance(controller: str) -> bool:
+    """Does the controller's config have the balance layer's fields."""
+    from khr3hv import controllers
+
+    cls = controllers.config_class(controller)
+    return "balance" in {f.name for f in dataclasses.fields(cls)}
 
 
 SIZES = {
@@ -121,14 +126,13 @@ class Runner:
 
 
 def gait_config(terrain, controller="table2", balance="none", duration=20.0):
-    from khr3hv import controllers, episode
+    from khr3hv import episode
     from khr3hv.mcu import ADCConfig
 
-    fields = {f.name for f in dataclasses.fields(controllers.config_class(controller))}
     return episode.EpisodeConfig(
         terrain=terrain,
         controller=controller,
-        controller_config={"balance": balance} if "balance" in fields else None,
+        controller_config={"balance": balance} if _has_balance(controller) else None,
         adc=ADCConfig(noise=ADC_NOISE),
         duration=duration,
     )

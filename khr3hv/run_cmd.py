@@ -101,7 +101,8 @@ def _execute(args, sc: Scenario, out: Path, prog) -> int:
     print(format_table(s))
     print(f"  wrote {out}/: {', '.join(s['files'])}")
     if s.get("error"):  # the run stopped there; what it did is written
-        return error("run", f"{s['error']}; the simulation stopped there") and 1
+        error("run", f"{s['error']}; the simulation stopped there")
+        return 1
     return 0
 
 
