@@ -135,7 +135,9 @@ def accel_tilt(accel: np.ndarray) -> np.ndarray:
     Roll about x (left side down is negative), pitch about y (nose down
     positive), as the ZYX angles of the sensor's attitude."""
     ax, ay, az = accel[:, 0], accel[:, 1], accel[:, 2]
-    return np.stack([np.arctan2(ay, az), np.arctan2(-ax, np.hypot(ay, az))], -1)
+    out = np.empty((len(accel), 2))
+    out[:, 0], out[:, 1] = np.arctan2(ay, az), np.arctan2(-ax, np.hypot(ay, az))
+    return out
 
 
 class TiltFilter:
@@ -190,9 +192,9 @@ class TiltFilter:
         sr, cr = np.sin(roll), np.cos(roll)
         tp = np.tan(pitch)
         # body rates to ZYX Euler-angle rates
-        droll = w[:, 0] + (sr * w[:, 1] + cr * w[:, 2]) * tp
-        dpitch = cr * w[:, 1] - sr * w[:, 2]
-        self.rate = np.stack([droll, dpitch], -1)
+        self.rate = np.empty((self.nsim, 2))
+        self.rate[:, 0] = w[:, 0] + (sr * w[:, 1] + cr * w[:, 2]) * tp
+        self.rate[:, 1] = cr * w[:, 1] - sr * w[:, 2]
         alpha = self.tau / (self.tau + dt)
         self.angle = alpha * (self.angle + self.rate * dt) + (1 - alpha) * acc
         self.tilt = self.angle - self.tilt_zero
@@ -271,19 +273,19 @@ class Balance:
         self.integral = np.where(
             waiting, grown, self.integral * np.exp(-dt / c.leak_time)
         )
-        u = np.stack(
-            [
-                c.ankle_tilt_gain * pitch_err + c.ankle_rate_gain * rate[:, 1],
-                c.ankle_tilt_gain * roll_err
-                + c.ankle_rate_gain * rate[:, 0]
-                + k_i * self.integral,
-                c.hip_tilt_gain * roll_err
-                + c.hip_rate_gain * rate[:, 0]
-                + 0.5 * k_i * self.integral,
-            ],
-            -1,
+        u = np.empty((self.nsim, 3))
+        u[:, 0] = c.ankle_tilt_gain * pitch_err + c.ankle_rate_gain * rate[:, 1]
+        u[:, 1] = (
+            c.ankle_tilt_gain * roll_err
+            + c.ankle_rate_gain * rate[:, 0]
+            + k_i * self.integral
         )
-        u = np.clip(u, -c.balance_limit, c.balance_limit)
+        u[:, 2] = (
+            c.hip_tilt_gain * roll_err
+            + c.hip_rate_gain * rate[:, 0]
+            + 0.5 * k_i * self.integral
+        )
+        np.clip(u, -c.balance_limit, c.balance_limit, out=u)
         self.correction = u
         out = ctrl.copy()
         out[:, self.PITCH] += u[:, :1]

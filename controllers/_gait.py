@@ -41,6 +41,19 @@ PHASES = (
     "unload",
 )
 WAITING = (WAIT, UNLOAD)  # the gait waits for its gate
+
+
+def phase_table(*codes: int) -> np.ndarray:
+    """(len(PHASES),) bool, true at these phase codes: `table[phase]` is the
+    per-tick membership test (one index, where np.isin sorts)."""
+    table = np.zeros(len(PHASES), dtype=bool)
+    table[list(codes)] = True
+    return table
+
+
+IS_WAITING = phase_table(*WAITING)
+_IN_AIR = phase_table(SWING, DOWN, PROBE)
+_LINEAR = phase_table(PROBE, UNLOAD)  # blended at constant speed
 ROLL, LEAN, XL, XR, HL, HR, CROUCH = range(7)
 NPARAM = 7
 POSTURE_COLUMNS = {
@@ -336,8 +349,13 @@ class Sequencer(abc.ABC):
         return (c.land_height + c.probe_depth) / c.probe_speed
 
     def _duration(self) -> np.ndarray:
+        """(nsim,) [s] each simulation's phase duration."""
+        return self._durations[self.phase]
+
+    @functools.cached_property
+    def _durations(self) -> np.ndarray:
         c = self.config
-        table = np.array(
+        return np.array(
             [
                 c.settle_time,
                 c.shift_time,
@@ -352,7 +370,6 @@ class Sequencer(abc.ABC):
                 c.lift_height / c.unload_speed,
             ]
         )
-        return table[self.phase]
 
     def step(
         self, v_adc: np.ndarray, t: float, imu: np.ndarray | None = None
@@ -373,7 +390,7 @@ class Sequencer(abc.ABC):
         dur = self._duration()
         elapsed = t - self.t0
         done = elapsed >= dur - 1e-9
-        wait = np.isin(self.phase, WAITING)
+        wait = IS_WAITING[self.phase]
         # with the balance layer a sensed gait whose gate is still shut when
         # the wait's unloading has run its course unloads on (UNLOAD)
         unload = done & (self.phase == WAIT) & self.sensed & (self.balance is not None)
@@ -388,7 +405,7 @@ class Sequencer(abc.ABC):
         if self.sensed:
             v_sw = np.where(self.stance == LEFT, v[:, 1], v[:, 0])
             base = self.base_sum / np.maximum(self.base_n, 1)
-            air = np.isin(self.phase, (SWING, DOWN, PROBE))
+            air = _IN_AIR[self.phase]
             touch = air & (self.base_n >= 3) & self.touched(v_sw, base)
             sw = (self.phase == SWING) & ~touch
             self.base_sum[sw] += v_sw[sw]
@@ -404,13 +421,15 @@ class Sequencer(abc.ABC):
         self.ctrl = self._targets(self.params)
         if self.balance is not None:
             self.ctrl = self.balance.correct(
-                self.ctrl, imu, t, self.params[:, LEAN], np.isin(self.phase, WAITING)
+                self.ctrl, imu, t, self.params[:, LEAN], IS_WAITING[self.phase]
             )
         return self.ctrl.copy()
 
     def _advance(
         self, done: np.ndarray, t: float, touch: np.ndarray, unload: np.ndarray
     ) -> None:
+        if not (done.any() or touch.any() or unload.any()):
+            return  # no phase ends this tick (the usual case)
         c = self.config
         old = self.phase.copy()
         new = old.copy()
@@ -496,7 +515,7 @@ class Sequencer(abc.ABC):
         new[unload] = UNLOAD
         r = rows[unload]
         p1[r, sw_h[r]] = top
-        m = done & np.isin(old, WAITING)
+        m = done & IS_WAITING[old]
         new[m] = LIFT
         r = rows[m]
         up = self.params[r, sw_h[r]] + c.lift_height
@@ -542,4 +561,4 @@ class Sequencer(abc.ABC):
             dur,
         )
         self.cdur = np.where(col, dur, self.cdur)
-        self.clin = np.where(col, np.isin(new, (PROBE, UNLOAD))[:, None], self.clin)
+        self.clin = np.where(col, _LINEAR[new][:, None], self.clin)

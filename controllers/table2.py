@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._base import register
-from ._gait import LEFT, SHIFT, WAITING, GaitConfig, Sequencer
+from ._gait import LEFT, SHIFT, WAITING, GaitConfig, Sequencer, phase_table
+
+_ARMED = phase_table(SHIFT, *WAITING)  # the phases whose samples count
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -86,6 +88,6 @@ class Table2(Sequencer):
     def gate(self, v_adc: np.ndarray, t: float) -> np.ndarray:
         # stance left: V_L > V_REF moves the right leg; stance right: V_R
         v_stance = np.where(self.stance == LEFT, v_adc[:, 0], v_adc[:, 1])
-        armed = np.isin(self.phase, (SHIFT, *WAITING))
+        armed = _ARMED[self.phase]
         self.above = np.where(armed & (v_stance > self.config.v_ref), self.above + 1, 0)
         return self.above >= self.config.gate_samples

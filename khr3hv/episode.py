@@ -160,10 +160,8 @@ def is_fall(torso_z, torso_zz):
 def foot_readings(sensordata: np.ndarray, slices) -> tuple[np.ndarray, np.ndarray]:
     """Per-foot f_press [N] (summed over its pads) and V_out [V] (their mean)
     from sensordata (..., nsensordata); slices from sensor_slices()."""
-    sd = np.asarray(sensordata)
-    f = np.stack([sd[..., [a + _F for a in side]].sum(-1) for side in slices], -1)
-    v = np.stack([sd[..., [a + _V for a in side]].mean(-1) for side in slices], -1)
-    return f, v
+    sd, adr = np.asarray(sensordata), np.asarray(slices)  # adr: (2, pads per foot)
+    return sd[..., adr + _F].sum(-1), sd[..., adr + _V].mean(-1)
 
 
 def sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:

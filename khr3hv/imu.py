@@ -85,15 +85,12 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of (n, 4) wxyz quaternions."""
     aw, ax, ay, az = a.T
     bw, bx, by, bz = b.T
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        -1,
-    )
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def period_means(
@@ -120,20 +117,13 @@ def period_means(
     f_world = (np.asarray(vel1, float) - vel0) / period + [0.0, 0.0, G]
     w, x, y, z = np.asarray(quat1, float).T
     # rows of the world-from-sensor matrix's transpose: world -> sensor
-    rot = np.stack(
-        [
-            np.stack(
-                [1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1
-            ),
-            np.stack(
-                [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1
-            ),
-            np.stack(
-                [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1
-            ),
-        ],
-        1,
-    )
+    rot = np.empty((len(w), 3, 3))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    rot[:, 0] = np.stack([1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)], -1)
+    rot[:, 1] = np.stack([2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)], -1)
+    rot[:, 2] = np.stack([2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)], -1)
     return gyro, np.einsum("nij,nj->ni", rot, f_world)
 
 

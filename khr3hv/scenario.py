@@ -29,6 +29,7 @@ import socket
 import sys
 import tempfile
 import time
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -198,11 +199,9 @@ def versions() -> dict:
         "numpy": numpy.__version__,
         "python": sys.version.split()[0],
     }
-    try:
-        import rerun
-
-        out["rerun"] = rerun.__version__
-    except ImportError:
+    try:  # read from its metadata: importing Rerun costs a third of a second
+        out["rerun"] = metadata.version("rerun-sdk")
+    except metadata.PackageNotFoundError:
         pass
     return out
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import os
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import mujoco
@@ -155,17 +157,22 @@ def make_batch(
         raise ValueError("configs = [] is out of range: must hold >= 1 terrain")
     # one build per distinct geometry and contact setting: the seed of an
     # unseeded kind (flat, steps, slope, ...) changes nothing
-    cache: dict[str, mujoco.MjModel] = {}
-    models = []
-    for t in terrains:
-        key = repr(t if t.seeded else replace(t, seed=0))
-        if key not in cache:
-            cache[key] = build_model(t)
-        models.append(cache[key])
+    keys = [repr(t if t.seeded else replace(t, seed=0)) for t in terrains]
+    first: dict[str, Terrain] = {}
+    for k, t in zip(keys, terrains, strict=True):
+        first.setdefault(k, t)
+    workers = min(len(first), nthread or os.cpu_count() or 1)
+    if workers > 1:
+        # MuJoCo's compiler releases the GIL: the builds run side by side
+        with ThreadPoolExecutor(workers) as pool:
+            built = dict(zip(first, pool.map(build_model, first.values()), strict=True))
+    else:
+        built = {k: build_model(t) for k, t in first.items()}
+    models = [built[k] for k in keys]
     base = models[0]
     batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
-    diffs = differing_fields(models)
-    if diffs is not None and diffs <= mujoco.batch.MODEL_FIELDS:
+    diffs = differing_fields(models, within=mujoco.batch.MODEL_FIELDS)
+    if diffs is not None:
         for name in sorted(diffs):
             arr = batch.expand(name)
             for i, m in enumerate(models):
@@ -175,31 +182,47 @@ def make_batch(
     return batch
 
 
-def differing_fields(models: Sequence[mujoco.MjModel]) -> set[str] | None:
-    """Model array fields that differ between models; None if sizes differ."""
+def differing_fields(
+    models: Sequence[mujoco.MjModel], within: Collection[str] | None = None
+) -> set[str] | None:
+    """Model array fields that differ between models; None if sizes differ
+    or the option, statistic or visual structs do (those are not arrays),
+    and with `within` as soon as a field outside it differs."""
     base = models[0]
-    names = [
-        n
-        for n in dir(base)
-        if not n.startswith("_") and isinstance(getattr(base, n, None), np.ndarray)
-    ]
+    names = _array_fields(base)
     out: set[str] = set()
     for m in models[1:]:
         if m is base:
             continue
+        # the structs compare field by field in C++ (no formatting)
+        if m.opt != base.opt or m.stat != base.stat or m.vis != base.vis:
+            return None
         for n in names:
             a, b = getattr(base, n), getattr(m, n)
             if a.shape != b.shape:
                 return None
+            if n in out or a.tobytes() == b.tobytes():  # same bits: equal
+                continue
             if not np.array_equal(a, b, equal_nan=True):
+                if within is not None and n not in within:
+                    return None
                 out.add(n)
-    # the option, statistic and visual structs are not arrays: any model
-    # whose structs differ from the first's needs set_models
-    for m in models[1:]:
-        for n in ("opt", "stat", "vis"):
-            if str(getattr(base, n)) != str(getattr(m, n)):
-                return None
     return out
+
+
+def _array_fields(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The names of an MjModel's array fields (the same for every model)."""
+    global _ARRAY_FIELDS
+    if _ARRAY_FIELDS is None:
+        _ARRAY_FIELDS = tuple(
+            n
+            for n in dir(model)
+            if not n.startswith("_") and isinstance(getattr(model, n, None), np.ndarray)
+        )
+    return _ARRAY_FIELDS
+
+
+_ARRAY_FIELDS: tuple[str, ...] | None = None
 
 
 __all__ = [
