@@ -9,6 +9,15 @@ from pathlib import Path
 import numpy as np
 
 FILES = ("feet.png", "legs_x.png")
+SIDES = ("left", "right")
+# the per-tick arrays (recording.Recorder.arrays) the figures draw
+PLOTTED = ("time", "f_press", "V_out", "adc", "z", "foot_x")
+# figure margins (fractions of the figure): tight_layout's choice for these
+# labels, with room for a tick label two digits wider
+FEET_MARGINS = dict(
+    left=0.07, right=0.985, bottom=0.085, top=0.9, wspace=0.16, hspace=0.12
+)
+LEGS_MARGINS = dict(left=0.1, right=0.98, bottom=0.17, top=0.895)
 
 
 def save_new(fig, path: str | Path, dpi: int = 110) -> Path:
@@ -23,23 +32,44 @@ def save_new(fig, path: str | Path, dpi: int = 110) -> Path:
     return path
 
 
-def plot_run(
-    a: dict[str, np.ndarray], out_dir: str | Path, *, v_ref: float, title: str = ""
-) -> list[Path]:
-    """Writes feet.png (per foot f_press, V_out, ADC reading with V_REF,
-    sensor z) and legs_x.png (left/right foot x, the paper's Fig. 5)."""
+def backend():
+    """pyplot on the Agg backend (files only, no display)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out_dir = Path(out_dir)
-    t = a["time"]
-    sides = ("left", "right")
-    paths = []
+    return plt
 
+
+def plot_run(
+    a: dict[str, np.ndarray],
+    out_dir: str | Path,
+    *,
+    v_ref: float,
+    title: str = "",
+    only: tuple[str, ...] = FILES,
+) -> list[Path]:
+    """Writes feet.png (per foot f_press, V_out, ADC reading with V_REF,
+    sensor z) and legs_x.png (left/right foot x, the paper's Fig. 5), or
+    those of FILES named in `only`."""
+    out_dir = Path(out_dir)
+    paths = []
+    if FILES[0] in only:
+        paths.append(_feet(a, out_dir / FILES[0], v_ref=v_ref, title=title))
+    if FILES[1] in only:
+        paths.append(_legs(a, out_dir / FILES[1], title=title))
+    return paths
+
+
+def _feet(a: dict[str, np.ndarray], path: Path, *, v_ref: float, title: str) -> Path:
+    plt = backend()
+    t = a["time"]
+    # fixed margins (as tight_layout chose them for these labels): measuring
+    # every text for the layout took a third of the drawing
     fig, ax = plt.subplots(3, 2, figsize=(11, 7), sharex=True)
-    for j, s in enumerate(sides):
+    fig.subplots_adjust(**FEET_MARGINS)
+    for j, s in enumerate(SIDES):
         ax[0, j].plot(t, a["f_press"][:, j], lw=1)
         ax[0, j].set_ylabel("f_press [N]")
         ax[0, j].set_title(f"{s} foot")
@@ -53,20 +83,22 @@ def plot_run(
         ax[2, j].set_ylabel("sensor z [µm]")
         ax[2, j].set_xlabel("time [s]")
     fig.suptitle(title)
-    fig.tight_layout()
-    paths.append(out_dir / FILES[0])
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
 
+
+def _legs(a: dict[str, np.ndarray], path: Path, *, title: str) -> Path:
+    plt = backend()
+    t = a["time"]
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for j, s in enumerate(sides):
+    fig.subplots_adjust(**LEGS_MARGINS)
+    for j, s in enumerate(SIDES):
         ax.plot(t, a["foot_x"][:, j], label=f"{s} leg")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("foot x [m]")
     ax.set_title(f"leg x positions {title}".strip())
     ax.legend()
-    fig.tight_layout()
-    paths.append(out_dir / FILES[1])
-    fig.savefig(paths[-1], dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return paths
+    return path

@@ -75,7 +75,7 @@ class Recorder:
         self.pads, self.lsb, self.log, self.sim = pads, adc_lsb, log, sim
         self.flush_ticks, self.progress = flush_ticks, progress
         self.buf: dict[str, list] = {}
-        self.contacts: list[tuple[np.ndarray, np.ndarray]] = []
+        self.states: list[np.ndarray] = []  # integration state per tick
         self.sent = 0
         self.batch = None
         self.final_torso_pos: np.ndarray | None = None
@@ -93,29 +93,8 @@ class Recorder:
         self.soles = [model.site(robot.SOLE_CENTER_SITES[s]).id for s in SIDES]
         self.zadr = [[a + _Z for a in side] for side in sensor_slices(model, self.pads)]
         if self.log is not None:
-            self.log.static(model)
-            # contacts are not bound fields: one MjData to recompute them in
-            self.cmodel = batch.get_model(self.sim)
-            self.cdata = mujoco.MjData(self.cmodel)
-            root = model.body_rootid[self.torso]
-            self.robot_geom = model.body_rootid[model.geom_bodyid] == root
-
-    def _contact_forces(self) -> tuple[np.ndarray, np.ndarray]:
-        """(origins, forces [N]) of the ground's contact forces on the robot."""
-        m, d = self.cmodel, self.batch.get_data(self.sim, self.cdata)
-        mujoco.mj_forward(m, d)
-        pos, vec, f = [], [], np.zeros(6)
-        for j in range(d.ncon):
-            con = d.contact[j]
-            r1, r2 = self.robot_geom[con.geom1], self.robot_geom[con.geom2]
-            if con.efc_address < 0 or r1 == r2:
-                continue
-            mujoco.mj_contactForce(m, d, j, f)
-            # f is in the contact frame, on geom2 from geom1
-            world = con.frame.reshape(3, 3).T @ f[:3]
-            pos.append(con.pos.copy())
-            vec.append(world if r2 else -world)
-        return np.reshape(pos, (-1, 3)), np.reshape(vec, (-1, 3))
+            # the simulation's own model (its height field, its fields)
+            self.log.static(batch.get_model(self.sim))
 
     def __call__(self, tick) -> None:
         if self.batch is None:
@@ -152,7 +131,8 @@ class Recorder:
         for k, v in row.items():
             b.setdefault(k, []).append(v)
         if self.log is not None:
-            self.contacts.append(self._contact_forces())
+            # contacts are not bound fields: the log recomputes them from it
+            self.states.append(self.batch.state[i].copy())
         n = len(b["time"])
         if self.log is not None and n - self.sent >= self.flush_ticks:
             self._send()
@@ -164,7 +144,7 @@ class Recorder:
         if n > self.sent:
             self.log.send(self.arrays(self.sent, n))
             self.log.contacts(
-                self.buf["time"][self.sent : n], self.contacts[self.sent : n]
+                self.buf["time"][self.sent : n], self.states[self.sent : n]
             )
             self.sent = n
 
@@ -420,6 +400,37 @@ def blueprint():
     )
 
 
+class ContactForces:
+    """The ground's contact forces on the robot, recomputed from a
+    simulation's integration state (mjSTATE_INTEGRATION): contacts are not
+    fields a batch binds.
+
+    forces(state) -> (origins, forces [N]), each (ncontact, 3), world frame.
+    """
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model, self.data = model, mujoco.MjData(model)
+        root = model.body_rootid[model.body(robot.TORSO_BODY).id]
+        self.robot_geom = model.body_rootid[model.geom_bodyid] == root
+
+    def __call__(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        m, d = self.model, self.data
+        mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+        mujoco.mj_forward(m, d)
+        pos, vec, f = [], [], np.zeros(6)
+        for j in range(d.ncon):
+            con = d.contact[j]
+            r1, r2 = self.robot_geom[con.geom1], self.robot_geom[con.geom2]
+            if con.efc_address < 0 or r1 == r2:
+                continue
+            mujoco.mj_contactForce(m, d, j, f)
+            # f is in the contact frame, on geom2 from geom1
+            world = con.frame.reshape(3, 3).T @ f[:3]
+            pos.append(con.pos.copy())
+            vec.append(world if r2 else -world)
+        return np.reshape(pos, (-1, 3)), np.reshape(vec, (-1, 3))
+
+
 class RerunLog:
     """Sends Recorder batches to a rerun RecordingStream."""
 
@@ -428,8 +439,10 @@ class RerunLog:
         self.last_phase: int | None = None
 
     def static(self, model: mujoco.MjModel) -> None:
+        """The geometry of `model` (the recorded simulation's), once."""
         import rerun as rr
 
+        self.forces = ContactForces(model)
         rec = self.rec
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.bodies = {}
@@ -472,12 +485,14 @@ class RerunLog:
                 static=True,
             )
 
-    def contacts(self, times, per_tick) -> None:
-        """Each tick's contact force arrows, as one ragged column."""
+    def contacts(self, times, states) -> None:
+        """Each tick's contact force arrows, as one ragged column, from the
+        simulation's integration state (mjSTATE_INTEGRATION) at each tick."""
         import rerun as rr
 
         if not len(times):
             return
+        per_tick = [self.forces(s) for s in states]
         rr.send_columns(
             "world/contacts",
             indexes=[rr.TimeColumn("sim_time", duration=np.asarray(times))],

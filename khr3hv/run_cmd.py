@@ -8,6 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
+from khr3hv.background import OutputError
 from khr3hv.cli import cannot_write, error
 from khr3hv.interrupts import Interrupts
 from khr3hv.progress import run_progress
@@ -94,7 +95,7 @@ def _execute(args, sc: Scenario, out: Path, prog) -> int:
             force=args.force,
             progress=prog,
         )
-    except ScenarioError as e:
+    except (ScenarioError, OutputError) as e:
         return error("run", str(e))
     except OSError as e:  # execute removed its temporary directory
         return cannot_write("run", f"the output {str(out)!r}", e)

@@ -323,8 +323,13 @@ def execute(
 ) -> dict:
     """Run the scenario and write out/ {recording.rrd, summary.json, plots};
     written to a temporary sibling directory that is renamed into place."""
-    from khr3hv import episode, recording
+    from khr3hv import background, episode, recording
 
+    bg = None
+    if (rerun or plots) and background.available():
+        # started first: it imports Rerun and matplotlib while we set up, and
+        # it holds none of the files opened below (the owner lock)
+        bg = background.Background(rerun=rerun, plots=plots)
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
@@ -337,10 +342,14 @@ def execute(
         log = rec = None
         v_ref = episode.metric_v_ref(sc.config.controller_config)
         if rerun:
-            rec = recording.open_stream(
-                path=tmp / "recording.rrd", spawn=spawn, connect=connect
-            )
-            log = recording.RerunLog(rec, v_ref=v_ref, scenario=sc.resolved)
+            stream = {"path": tmp / "recording.rrd", "spawn": spawn, "connect": connect}
+            log_kw = {"v_ref": v_ref, "scenario": sc.resolved}
+            if bg is not None:
+                bg.open(stream=stream, log=log_kw)
+                log = bg.log
+            else:
+                rec = recording.open_stream(**stream)
+                log = recording.RerunLog(rec, **log_kw)
         R = recording.Recorder(
             pads=sc.config.pads, adc_lsb=sc.config.adc.lsb, log=log, progress=progress
         )
@@ -350,10 +359,19 @@ def execute(
         wall = time.perf_counter() - t0
         if progress is not None:
             progress.finish()
-        if rec is not None:
+        flush_timeout = 10.0 if (spawn or connect) else 1e38
+        plot_kw = {"v_ref": v_ref, "title": sc.name}
+        figures: list[Path] = []
+        if bg is not None:
+            figures, warnings = bg.finish(
+                R.arrays(), tmp, plot_kw=plot_kw, flush_timeout=flush_timeout
+            )
+            for w in warnings:
+                print(f"khr3hv run: warning: {w}", file=sys.stderr)
+        elif rec is not None:
             # an unreachable viewer must not hang the run; the file is local
             try:
-                rec.flush(timeout_sec=10.0 if (spawn or connect) else 1e38)
+                rec.flush(timeout_sec=flush_timeout)
             except RuntimeError as e:
                 print(f"khr3hv run: warning: viewer: {e}", file=sys.stderr)
             rec.disconnect()
@@ -372,13 +390,11 @@ def execute(
         files = ["summary.json"]
         if rerun:
             files.append("recording.rrd")
-        if plots:
+        if plots and bg is None:
             from khr3hv import plots as plots_mod
 
-            files += [
-                p.name
-                for p in plots_mod.plot_run(R.arrays(), tmp, v_ref=v_ref, title=sc.name)
-            ]
+            figures = plots_mod.plot_run(R.arrays(), tmp, **plot_kw)
+        files += [p.name for p in figures]
         summary["files"] = sorted(files)
         with open(tmp / "summary.json", "w") as f:
             json.dump(summary, f, indent=2)
@@ -408,6 +424,8 @@ def execute(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
+        if bg is not None:
+            bg.close()
         if owner is not None:
             os.close(owner)
 

@@ -1,21 +1,44 @@
-"""Cost of Rerun logging in `khr3hv run`: the same episode without any hook
-and with Recorder + RerunLog writing an .rrd, alternated in one process;
-prints the best times, their ratio, the median of the paired ratios, and the
-time spent inside the RerunLog calls themselves (static geometry, batches).
+"""Cost of a run's outputs (the Rerun recording and the figures) and of its
+start-up: `khr3hv run` as a user runs it, each variant a fresh process,
+the variants alternated so that a drift of the machine's speed hits all.
 
-    python scripts/bench_rerun.py [--duration 10] [--repeats 3]
+- default run (recording + figures) against `--no-rerun --no-plots`, both
+  `--duration` s simulated: the outputs' cost (target <= 1.25);
+- the same pair at 0.01 s simulated: the start-up (imports, model build,
+  the plugin, the outputs' fixed cost), and its share of the full run.
+
+Prints the median and best of `--repeats` runs and the median of the
+paired ratios.
+
+    python scripts/bench_rerun.py [--duration 10] [--repeats 5] [--terrain smooth-hard]
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from khr3hv import episode, recording
-from khr3hv.scenario import resolve
+
+def khr3hv() -> list[str]:
+    exe = Path(sys.executable).parent / "khr3hv"
+    return [str(exe)] if exe.exists() else [shutil.which("khr3hv") or "khr3hv"]
+
+
+def timed(args: list[str], out: Path) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(
+        [*khr3hv(), "run", *args, "--quiet", "--force", "--out", str(out)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -23,61 +46,42 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--terrain", default="smooth-hard")
-    args = ap.parse_args()
-    sc = resolve(terrain=args.terrain, duration=args.duration)
-    cfg = sc.config
-    episode.run(episode.replace(cfg, duration=0.1))  # warm up imports
-    plain, logged, inside = [], [], []
-
-    class Timed(recording.RerunLog):
-        spent = 0.0
-
-        def _timed(self, f, *a):
-            t0 = time.perf_counter()
-            f(*a)
-            Timed.spent += time.perf_counter() - t0
-
-        def static(self, *a):
-            self._timed(super().static, *a)
-
-        def send(self, *a):
-            self._timed(super().send, *a)
-
-        def final(self, *a):
-            self._timed(super().final, *a)
-
+    a = ap.parse_args()
+    plain = ["--no-rerun", "--no-plots"]
+    variants = {
+        "full run": [],
+        "full run, no outputs": plain,
+        "start-up": ["--duration", "0.01"],
+        "start-up, no outputs": ["--duration", "0.01", *plain],
+    }
+    times: dict[str, list[float]] = {k: [] for k in variants}
     with tempfile.TemporaryDirectory() as d:
-        for i in range(args.repeats):
-            t0 = time.perf_counter()
-            episode.run(cfg, seeds=[sc.seed])
-            plain.append(time.perf_counter() - t0)
+        for _ in range(a.repeats):
+            for name, extra in variants.items():
+                args = ["--terrain", a.terrain, "--duration", str(a.duration), *extra]
+                times[name].append(timed(args, Path(d) / "run"))
+    print(
+        f"`khr3hv run`, {a.terrain}, table2, {a.duration:g} s simulated, "
+        f"{a.repeats} alternated runs of each"
+    )
+    print("| variant | median s | best s |")
+    print("|---|---|---|")
+    for name, ts in times.items():
+        print(f"| {name} | {statistics.median(ts):.2f} | {min(ts):.2f} |")
 
-            t0 = time.perf_counter()
-            rec = recording.open_stream(path=Path(d) / f"r{i}.rrd")
-            Timed.spent = 0.0
-            log = Timed(rec, v_ref=cfg.controller_config.v_ref, scenario=sc.resolved)
-            r = recording.Recorder(pads=cfg.pads, adc_lsb=cfg.adc.lsb, log=log)
-            episode.run(cfg, seeds=[sc.seed], on_tick=r)
-            r.finish()
-            rec.flush()
-            logged.append(time.perf_counter() - t0)
-            inside.append(Timed.spent)
-            size = (Path(d) / f"r{i}.rrd").stat().st_size
-    a, b = min(plain), min(logged)
+    def paired(x: str, y: str) -> float:
+        return statistics.median(
+            p / q for p, q in zip(times[x], times[y], strict=True)
+        )
+
     print(
-        f"{args.terrain}, table2, {args.duration:g} s simulated, best of {args.repeats}"
+        f"outputs: full run / no outputs {paired('full run', 'full run, no outputs'):.2f}"
+        " (median of paired ratios; target <= 1.25)"
     )
     print(
-        f"  without Rerun: {a:.3f} s   with Rerun: {b:.3f} s   "
-        f"ratio {b / a:.2f} (logging adds {100 * (b / a - 1):.0f} %)"
+        f"start-up / full run: {paired('start-up', 'full run'):.2f} with outputs, "
+        f"{paired('start-up, no outputs', 'full run, no outputs'):.2f} without"
     )
-    ratios = [y / x for x, y in zip(plain, logged, strict=True)]
-    print(f"  median of paired ratios: {statistics.median(ratios):.2f}")
-    print(
-        f"  inside RerunLog (geometry + batches): {min(inside):.3f} s "
-        f"= {100 * min(inside) / a:.1f} % of the run"
-    )
-    print(f"  recording: {size / 1e6:.2f} MB")
 
 
 if __name__ == "__main__":

@@ -116,7 +116,7 @@ class _Sink:
         self.ticks = []
 
     def static(self, model):
-        pass
+        self.forces = recording.ContactForces(model)
 
     def send(self, a):
         pass
@@ -124,8 +124,8 @@ class _Sink:
     def final(self, t, pos):
         pass
 
-    def contacts(self, times, per_tick):
-        self.ticks.extend(per_tick)
+    def contacts(self, times, states):
+        self.ticks.extend(self.forces(s) for s in states)
 
 
 def test_contact_arrows_carry_the_robots_weight():

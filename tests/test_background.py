@@ -1,0 +1,121 @@
+"""The run's outputs written by child processes (khr3hv.background): the same
+files as written in process, and a child's failure reported to the caller."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from khr3hv import background, rrd
+
+RUN = ["run", "--duration", "1", "--terrain", "non-smooth-hard", "--balance", "imu"]
+
+
+def _run(out, *, in_process: bool):
+    # importing Rerun first makes the run write its outputs itself
+    pre = "import rerun; " if in_process else ""
+    code = (
+        f"import sys; {pre}from khr3hv import background; "
+        f"print(background.available(), file=sys.stderr); "
+        "from khr3hv.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, *RUN, "--quiet", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    return r.stderr.splitlines()[0]
+
+
+def test_children_write_what_the_run_writes_itself(tmp_path):
+    a, b = tmp_path / "children", tmp_path / "itself"
+    assert _run(a, in_process=False) == "True"
+    assert _run(b, in_process=True) == "False"
+    assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    for s in (sa, sb):
+        del s["wall_time_s"]
+    assert sa == sb
+    (ma, xa, _), (mb, xb, _) = (rrd.summarize(d / "recording.rrd") for d in (a, b))
+    assert ma == mb
+    assert xa.keys() == xb.keys()
+    for k in xa:
+        np.testing.assert_array_equal(xa[k], xb[k], err_msg=k)
+    # every logged column, the 3-D scene's and the contact arrows (recomputed
+    # in the child from the state rows) included
+    fa, fb = _frame(a / "recording.rrd"), _frame(b / "recording.rrd")
+    assert fa.keys() == fb.keys() and "/world/contacts:Arrows3D:vectors" in fa
+    for k in fa:
+        assert fa[k] == fb[k], k
+    for f in ("feet.png", "legs_x.png"):
+        assert (a / f).stat().st_size > 10_000
+
+
+def _plain(v):
+    """A frame cell as nested lists of Python values (NaN as a string)."""
+    if isinstance(v, np.ndarray | list | tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, float) and v != v:
+        return "nan"
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _frame(path) -> dict[str, list]:
+    """Each time-indexed column of a recording, cell by cell (the static
+    columns, the geometry, left out)."""
+    import rerun.server
+
+    srv = rerun.server.Server(host="127.0.0.1", datasets={"runs": [str(path)]})
+    try:
+        client = srv.client()  # kept alive while the frame is read
+        ds = client.get_dataset("runs")
+        df = ds.reader(index="sim_time").to_pandas()
+        static = set(ds.reader(index=None).to_pandas().columns)
+    finally:
+        srv.shutdown()
+    # static data repeats in every row: compared once, as the geometry is sent
+    keep = [c for c in df.columns if c.startswith("/") and c not in static]
+    return {c: [_plain(v) for v in df[c]] for c in keep}
+
+
+def _arrays(n=50):
+    t = np.arange(n) * 0.01
+    two = np.ones((n, 2))
+    return {"time": t, "f_press": two, "V_out": two, "adc": two, "z": two * 1e-6,
+            "foot_x": two}  # fmt: skip
+
+
+def test_a_childs_exception_is_raised_by_finish(tmp_path):
+    bg = background.Background(rerun=False, plots=True)
+    try:
+        with pytest.raises(FileNotFoundError):
+            bg.finish(_arrays(), tmp_path / "missing", plot_kw={"v_ref": 0.7},
+                      flush_timeout=1.0)  # fmt: skip
+    finally:
+        bg.close()
+    bg = background.Background(rerun=False, plots=True)
+    try:
+        paths, warnings = bg.finish(
+            _arrays(), tmp_path, plot_kw={"v_ref": 0.7}, flush_timeout=1.0
+        )
+    finally:
+        bg.close()
+    assert [p.name for p in paths] == ["feet.png", "legs_x.png"] and warnings == []
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_a_child_that_dies_is_one_error(tmp_path):
+    bg = background.Background(rerun=False, plots=True)
+    try:
+        w = bg._workers["figures"]
+        w._proc.kill()
+        w._proc.join()
+        with pytest.raises(background.OutputError, match="died .exit code -9"):
+            bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7}, flush_timeout=1.0)
+    finally:
+        bg.close()
+    assert list(tmp_path.iterdir()) == []
