@@ -74,8 +74,9 @@ def main() -> None:
             p / q for p, q in zip(times[x], times[y], strict=True)
         )
 
+    outputs = paired("full run", "full run, no outputs")
     print(
-        f"outputs: full run / no outputs {paired('full run', 'full run, no outputs'):.2f}"
+        f"outputs: full run / no outputs {outputs:.2f}"
         " (median of paired ratios; target <= 1.25)"
     )
     print(
