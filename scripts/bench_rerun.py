@@ -70,9 +70,7 @@ def main() -> None:
         print(f"| {name} | {statistics.median(ts):.2f} | {min(ts):.2f} |")
 
     def paired(x: str, y: str) -> float:
-        return statistics.median(
-            p / q for p, q in zip(times[x], times[y], strict=True)
-        )
+        return statistics.median(p / q for p, q in zip(times[x], times[y], strict=True))
 
     outputs = paired("full run", "full run, no outputs")
     print(
