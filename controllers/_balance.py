@@ -217,6 +217,9 @@ class Balance:
     PITCH = [_JOINT[f"{s}_ankle_pitch"] for s in robot.SIDES]
     ANKLE_ROLL = [_JOINT[f"{s}_ankle_roll"] for s in robot.SIDES]
     HIP_ROLL = [_JOINT[f"{s}_hip_roll"] for s in robot.SIDES]
+    # the joints corrected and the term of u (pitch, ankle roll, hip roll) each takes
+    _JOINTS = np.array(PITCH + ANKLE_ROLL + HIP_ROLL)
+    _TERMS = np.repeat([0, 1, 2], len(robot.SIDES))
 
     def __init__(self, nsim: int, config: BalanceFields):
         self.nsim, self.config = nsim, config
@@ -269,7 +272,7 @@ class Balance:
             waiting = np.zeros(self.nsim, bool)
         k_i = c.wait_integral_gain
         lim = c.balance_limit / max(k_i, 1e-12)  # no wind-up past the limit
-        grown = np.clip(self.integral + roll_err * dt, -lim, lim)
+        grown = np.minimum(np.maximum(self.integral + roll_err * dt, -lim), lim)
         self.integral = np.where(
             waiting, grown, self.integral * np.exp(-dt / c.leak_time)
         )
@@ -285,12 +288,10 @@ class Balance:
             + c.hip_rate_gain * rate[:, 0]
             + 0.5 * k_i * self.integral
         )
-        np.clip(u, -c.balance_limit, c.balance_limit, out=u)
+        np.minimum(np.maximum(u, -c.balance_limit, out=u), c.balance_limit, out=u)
         self.correction = u
         out = ctrl.copy()
-        out[:, self.PITCH] += u[:, :1]
-        out[:, self.ANKLE_ROLL] += u[:, 1:2]
-        out[:, self.HIP_ROLL] += u[:, 2:3]
+        out[:, self._JOINTS] += u[:, self._TERMS]  # each joint once
         return out
 
     def state(self) -> dict[str, np.ndarray]:

@@ -177,15 +177,27 @@ def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
     out = np.zeros((params.shape[0], len(robot.ACTUATOR_NAMES)))
     bend = robot.STABLE_BEND + (bend - robot.STABLE_BEND) * params[:, CROUCH]
     roll, lean = params[:, ROLL], params[:, LEAN]
-    for side, xi, hi in (("left", XL, HL), ("right", XR, HR)):
+    hip_roll = lean - roll
+    for xi, hi, (pitch, knee_j, ankle_j, roll_j, ankle_roll_j) in _LEGS:
         h = foot_height(params, hi) + crouch * params[:, CROUCH]
-        hip, knee, ankle = leg_ik(params[:, xi], h, bend)
-        out[:, _JOINT[f"{side}_hip_pitch"]] = hip
-        out[:, _JOINT[f"{side}_knee"]] = knee
-        out[:, _JOINT[f"{side}_ankle_pitch"]] = ankle
-        out[:, _JOINT[f"{side}_hip_roll"]] = lean - roll
-        out[:, _JOINT[f"{side}_ankle_roll"]] = roll
+        out[:, pitch], out[:, knee_j], out[:, ankle_j] = leg_ik(params[:, xi], h, bend)
+        out[:, roll_j] = hip_roll
+        out[:, ankle_roll_j] = roll
     return out
+
+
+# per leg: its posture columns and its joints' actuator indices
+_LEGS = tuple(
+    (
+        xi,
+        hi,
+        tuple(
+            _JOINT[f"{side}_{j}"]
+            for j in ("hip_pitch", "knee", "ankle_pitch", "hip_roll", "ankle_roll")
+        ),
+    )
+    for side, xi, hi in (("left", XL, HL), ("right", XR, HR))
+)
 
 
 def foot_height(params: np.ndarray, col: int) -> np.ndarray:
@@ -412,9 +424,11 @@ class Sequencer(abc.ABC):
             self.base_n[sw] += 1
         self._advance(done, t, touch, unload & ~gate)
         dur = self.cdur
-        with np.errstate(invalid="ignore", divide="ignore"):
-            tau = np.clip((t - self.c0) / dur, 0.0, 1.0)
-        tau = np.where(np.isfinite(dur) & (dur > 0), tau, 1.0)
+        # a column with no blend time (0 or inf) is at its end
+        tau = np.divide(
+            t - self.c0, dur, out=np.ones_like(dur), where=np.isfinite(dur) & (dur > 0)
+        )
+        tau = np.minimum(np.maximum(tau, 0.0), 1.0)
         # cosine blends; the probe lowers at constant speed
         s = np.where(self.clin, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
         self.params = self.p0 + (self.p1 - self.p0) * s

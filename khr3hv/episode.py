@@ -152,8 +152,9 @@ def is_fall(torso_z, torso_zz):
     """The fall definition: torso height [m] below FALL_HEIGHT_FRACTION of
     the standing height, or its z axis's world-z component (the cosine of the
     tilt) below cos(FALL_TILT). Works on scalars and arrays."""
+    # (a cosine beyond [-1, 1] compares as clipped to it: cos(FALL_TILT) is inside)
     return (np.asarray(torso_z) < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT) | (
-        np.clip(torso_zz, -1, 1) < math.cos(FALL_TILT)
+        np.asarray(torso_zz) < math.cos(FALL_TILT)
     )
 
 
@@ -161,7 +162,8 @@ def foot_readings(sensordata: np.ndarray, slices) -> tuple[np.ndarray, np.ndarra
     """Per-foot f_press [N] (summed over its pads) and V_out [V] (their mean)
     from sensordata (..., nsensordata); slices from sensor_slices()."""
     sd, adr = np.asarray(sensordata), np.asarray(slices)  # adr: (2, pads per foot)
-    return sd[..., adr + _F].sum(-1), sd[..., adr + _V].mean(-1)
+    # the mean as np.mean takes it (sum, then divide), without its overhead
+    return sd[..., adr + _F].sum(-1), sd[..., adr + _V].sum(-1) / adr.shape[1]
 
 
 def sensor_slices(model: mujoco.MjModel, pads: str) -> list[list[int]]:
@@ -181,6 +183,7 @@ UNSTABLE_WARNINGS = tuple(
         mujoco.mjtWarning.mjWARN_BADQACC,
     )
 )
+_UNSTABLE = np.array(UNSTABLE_WARNINGS)
 
 
 class _ControllerGuard:
@@ -277,7 +280,7 @@ def run(
     xpos, xmat = batch.bind("xpos"), batch.bind("xmat")
     torso = model.body(robot.TORSO_BODY).id
     feet = [model.body(robot.FOOT_BODIES[s]).id for s in robot.SIDES]
-    sadr = sensor_slices(model, config.pads)
+    sadr = np.array(sensor_slices(model, config.pads))
     gyro, acc = (model.sensor(n).adr[0] for n in robot.IMU_SENSORS)
     xquat, qvel = batch.bind("xquat"), batch.bind("qvel")
     vadr = model.joint(robot.ROOT_JOINT).dofadr[0]  # world linear velocity
@@ -360,7 +363,7 @@ def run(
             batch.step(ids=ids, nstep=nstep)
         except mujoco.batch.SimulationError as e:
             diverged[e.ids] = True
-        diverged |= (batch.warning[:, UNSTABLE_WARNINGS, 1] > 0).any(1)
+        diverged |= (batch.warning[:, _UNSTABLE, 1] > 0).any(1)
         if diverged.any():
             m.freeze(diverged & alive)
         alive &= ~diverged

@@ -109,10 +109,9 @@ def period_means(
     dq = _quat_mul(q0, np.asarray(quat1, float))
     dq *= np.where(dq[:, :1] < 0, -1.0, 1.0)  # the short way round
     v = dq[:, 1:]
-    s = np.linalg.norm(v, axis=1, keepdims=True)
+    s = np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True))  # its norm
     angle = 2 * np.arctan2(s, dq[:, :1])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        axis = np.where(s > 1e-12, v / s, 0.0)
+    axis = np.divide(v, s, out=np.zeros_like(v), where=s > 1e-12)
     gyro = axis * angle / period
     f_world = (np.asarray(vel1, float) - vel0) / period + [0.0, 0.0, G]
     w, x, y, z = np.asarray(quat1, float).T
@@ -121,9 +120,15 @@ def period_means(
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    rot[:, 0] = np.stack([1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy)], -1)
-    rot[:, 1] = np.stack([2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx)], -1)
-    rot[:, 2] = np.stack([2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy)], -1)
+    rot[:, 0, 0] = 1 - 2 * (yy + zz)
+    rot[:, 0, 1] = 2 * (xy + wz)
+    rot[:, 0, 2] = 2 * (xz - wy)
+    rot[:, 1, 0] = 2 * (xy - wz)
+    rot[:, 1, 1] = 1 - 2 * (xx + zz)
+    rot[:, 1, 2] = 2 * (yz + wx)
+    rot[:, 2, 0] = 2 * (xz + wy)
+    rot[:, 2, 1] = 2 * (yz - wx)
+    rot[:, 2, 2] = 1 - 2 * (xx + yy)
     return gyro, np.einsum("nij,nj->ni", rot, f_world)
 
 
@@ -172,5 +177,6 @@ class IMU:
                 f"{np.shape(accel)}; expected ({self.nsim}, 3) each"
             )
         x = x * self.scale + self.bias + self.noise * self._noise.draw()
-        counts = np.clip(np.rint(x / self.lsb), self._lo, self._hi).astype(np.int64)
+        counts = np.minimum(np.maximum(np.rint(x / self.lsb), self._lo), self._hi)
+        counts = counts.astype(np.int64)
         return counts, counts * self.lsb

@@ -114,7 +114,7 @@ class MCU:
     def quantize(self, v: np.ndarray) -> np.ndarray:
         c = self.config
         counts = np.floor(np.asarray(v, dtype=float) / c.lsb)
-        return np.clip(counts, 0, c.levels - 1).astype(np.int64)
+        return np.minimum(np.maximum(counts, 0), c.levels - 1).astype(np.int64)
 
     def to_volts(self, counts: np.ndarray) -> np.ndarray:
         return np.asarray(counts, dtype=float) * self.config.lsb
