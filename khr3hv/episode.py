@@ -415,44 +415,53 @@ class Metrics:
     def update(self, k, t, f, v, foot_z, torso_pos, torso_zz, alive):
         live = ~self.fell & alive
         self.x_last = np.where(alive, torso_pos[:, 0], self.x_last)
+        # the masked updates below are skipped where their mask is empty (most
+        # ticks): the same result with fewer numpy calls per tick
         fall = live & is_fall(torso_pos[:, 2], torso_zz)
-        self.fell |= fall
-        self.fall_time[fall] = t
-        self.x_fall[fall] = torso_pos[fall, 0]
+        if fall.any():
+            self.fell |= fall
+            self.fall_time[fall] = t
+            self.x_fall[fall] = torso_pos[fall, 0]
         live = ~self.fell
         # tick 0 is the reset's forward pass (no warm start): a force spike
         if k > 0:
             self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
         contact = f > CONTACT_FORCE
         lift = ~contact & self.was_contact
-        self.z_off[lift] = foot_z[lift]
-        self.z_max[lift] = foot_z[lift]
+        if lift.any():
+            self.z_off[lift] = foot_z[lift]
+            self.z_max[lift] = foot_z[lift]
         self.z_max = np.where(~contact, np.maximum(self.z_max, foot_z), self.z_max)
         land = contact & ~self.was_contact
-        step = (
-            land
-            & (self.air >= self.min_air)
-            & (self.z_max - self.z_off >= MIN_LIFT)
-            & live[:, None]
-        )
-        for i, j in zip(*np.nonzero(step), strict=True):
-            self.touchdowns[i].append(t)
-            self.steps[i].append([int(j), t, math.nan])
-            self.pending[i, j] = t
-            # downward foot speed over the tick that ended in contact
-            self.land_speed[i].append((self.z_prev[i, j] - foot_z[i, j]) / self.period)
+        if land.any():
+            step = (
+                land
+                & (self.air >= self.min_air)
+                & (self.z_max - self.z_off >= MIN_LIFT)
+                & live[:, None]
+            )
+            for i, j in zip(*np.nonzero(step), strict=True):
+                self.touchdowns[i].append(t)
+                self.steps[i].append([int(j), t, math.nan])
+                self.pending[i, j] = t
+                # downward foot speed over the tick that ended in contact
+                speed = (self.z_prev[i, j] - foot_z[i, j]) / self.period
+                self.land_speed[i].append(speed)
         self.z_prev = foot_z.copy()
-        cross = ~np.isnan(self.pending) & (v > self.v_ref) & live[:, None]
-        for i, j in zip(*np.nonzero(cross), strict=True):
-            self.delays[i].append(t - self.pending[i, j])
-            last = [s for s in self.steps[i] if s[0] == j][-1]
-            last[2] = t - self.pending[i, j]
-            self.pending[i, j] = np.nan
+        waiting = ~np.isnan(self.pending)
+        if waiting.any():
+            cross = waiting & (v > self.v_ref) & live[:, None]
+            for i, j in zip(*np.nonzero(cross), strict=True):
+                self.delays[i].append(t - self.pending[i, j])
+                last = [s for s in self.steps[i] if s[0] == j][-1]
+                last[2] = t - self.pending[i, j]
+                self.pending[i, j] = np.nan
         self.air = np.where(contact, 0, self.air + 1)
         # only a real lift-off (as long and as high as a step's) ends the wait
         # for V_REF; a landing bounce or a rock onto the other foot does not
         lifted = (self.air >= self.min_air) & (self.z_max - self.z_off >= MIN_LIFT)
-        self.pending[lifted] = np.nan
+        if lifted.any():
+            self.pending[lifted] = np.nan
         self.was_contact = contact
 
     def finish(self, x_start, x_end) -> dict[str, np.ndarray]:

@@ -73,16 +73,18 @@ def grounds(cfg: episode.EpisodeConfig, seeds) -> list:
 
 
 def closed_loop(cfg, seeds, threads):
-    """(wall s, s inside Batch.step, the controls of every tick)."""
+    """(wall s, s inside Batch.step, the controls of every tick): timed as
+    a user runs it, then run again (deterministic) to keep the controls."""
+    with StepTimer() as timer:
+        t0 = time.perf_counter()
+        episode.run(cfg, seeds, nthread=threads)
+        wall = time.perf_counter() - t0
     ctrls = []
 
     def keep(tick):
         ctrls.append(np.array(tick.batch.bind("ctrl")))
 
-    with StepTimer() as timer:
-        t0 = time.perf_counter()
-        episode.run(cfg, seeds, nthread=threads, on_tick=keep)
-        wall = time.perf_counter() - t0
+    episode.run(cfg, seeds, nthread=threads, on_tick=keep)
     return wall, timer.spent, ctrls
 
 
