@@ -73,6 +73,13 @@ HIP_ROLL_Y = 0.017  # [m] hip roll axis from the mid-plane (model)
 ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
 LEAN_MAX = 0.24  # [rad] the left hip roll's lower limit is -0.2409
 MAX_RETRIES = 2  # a foot lost over a dip steps again, half as far, this often
+# a swing foot touching within this fraction of the swing, the body upright
+# (both tilt estimates under SCUFF_TILT), is lifted again one lift_height
+# higher, at most MAX_SCUFFS times a step (balance layer only; measured
+# variants in docs/gait.md)
+SCUFF_FRACTION = 0.3
+MAX_SCUFFS = 1
+SCUFF_TILT = 0.02  # [rad]
 _JOINT = {n: i for i, n in enumerate(robot.ACTUATOR_NAMES)}
 
 
@@ -286,7 +293,9 @@ class Sequencer(abc.ABC):
     Otherwise DOWN ends on its clock at land_height. With the balance layer
     a sensed gait re-steps a lost foot (up to MAX_RETRIES) and, where the
     gate is still shut after WAIT's unloading, shortens the swing leg on at
-    unload_speed to the lift's top (UNLOAD), the gate still deciding the lift.
+    unload_speed to the lift's top (UNLOAD), the gate still deciding the lift;
+    a swing foot scuffed early in its swing, the body upright, is lifted
+    again (SCUFF_FRACTION, SCUFF_TILT, MAX_SCUFFS).
     """
 
     sensed = False
@@ -321,6 +330,7 @@ class Sequencer(abc.ABC):
         self.steps = np.zeros(n, dtype=np.int64)  # commanded steps put down
         self.closing = np.zeros(n, dtype=bool)
         self.retries = np.zeros(n, dtype=np.int64)  # re-steps of a lost foot
+        self.scuffs = np.zeros(n, dtype=np.int64)  # re-lifts of a scuffed swing
         self.base_sum = np.zeros(n)  # swing foot's samples during SWING
         self.base_n = np.zeros(n)
         if self.config.n_steps > 0:
@@ -460,7 +470,26 @@ class Sequencer(abc.ABC):
         # foot: the robot holds its stance (HOLD, posture kept) rather than
         # step blind.
         if self.sensed:
-            m = touch
+            # with the balance layer a foot that touches in the first part of
+            # its swing (scuffed on a bump it has not cleared) is lifted
+            # again, higher, instead of landing where it started: such steps
+            # went nowhere, and their episodes crept (docs/gait.md)
+            scuff = (
+                touch
+                & (old == SWING)
+                & (t - self.t0 < SCUFF_FRACTION * c.swing_time - 1e-9)
+                & (self.scuffs < MAX_SCUFFS)
+                & (self.balance is not None)
+            )
+            if scuff.any():
+                # not a body tipping onto the foot: that foot must land
+                tilt = np.abs(self.balance.filter.tilt)
+                scuff &= (tilt < SCUFF_TILT).all(1)
+            self.scuffs[scuff] += 1
+            new[scuff] = LIFT
+            r = rows[scuff]
+            p1[r, sw_h[r]] = self.params[r, sw_h[r]] + c.lift_height
+            m = touch & ~scuff
             probe = done & (old == DOWN) & ~m
             new[probe] = PROBE
             r = rows[probe]
@@ -487,6 +516,7 @@ class Sequencer(abc.ABC):
         r = rows[caught]
         p1[r, sw_x[r]] = self.params[r, sw_x[r]]
         self.retries[m] = 0
+        self.scuffs[m] = 0
         self.steps[m & ~self.closing] += 1
         fin = m & self.closing
         new[fin] = CENTER

@@ -8,9 +8,9 @@ the simulation's. The simulation's process only buffers each tick
 (recording.Recorder) and hands the batches to a thread that sends them on.
 
 Two children, each forked with this process's imports (MuJoCo, numpy, the
-plugin): `recording` writes the Rerun log, then draws legs_x.png; `figures`
-imports matplotlib while the simulation runs and draws feet.png (the larger
-figure) when it ends, beside the other's last batches and flush. A process
+plugin): `recording` writes the Rerun log; `figures` imports matplotlib
+while the simulation runs and draws feet.png and legs_x.png when it ends,
+beside the other's last batches and flush. A process
 that has imported Rerun already runs Rerun's threads, which a fork must not
 copy: `available()` is then false and the caller writes the outputs itself
 (`scenario.execute` does).
@@ -52,10 +52,14 @@ class Background:
     def __init__(self, *, rerun: bool, plots: bool):
         self.rerun, self.plots = rerun, plots
         self._workers: dict[str, _Worker] = {}
-        if rerun:
-            self._workers["recording"] = _Worker(figures=False)
-        if plots:
-            self._workers["figures"] = _Worker(figures=True)
+        try:
+            if rerun:
+                self._workers["recording"] = _Worker(figures=False)
+            if plots:
+                self._workers["figures"] = _Worker(figures=True)
+        except BaseException:  # no half-started set: the caller writes them
+            self.close()
+            raise
         self.log: _LogProxy | None = None
 
     def open(self, *, stream: dict[str, Any], log: dict[str, Any]) -> None:

@@ -327,9 +327,13 @@ def execute(
 
     bg = None
     if (rerun or plots) and background.available():
-        # started first: it imports Rerun and matplotlib while we set up, and
-        # it holds none of the files opened below (the owner lock)
-        bg = background.Background(rerun=rerun, plots=plots)
+        # started first: they import Rerun and matplotlib while we set up,
+        # and hold none of the files opened below (the owner lock); where
+        # the system refuses a process, this one writes the outputs
+        try:
+            bg = background.Background(rerun=rerun, plots=plots)
+        except OSError:
+            bg = None
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_tmp(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))

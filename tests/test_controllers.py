@@ -1,6 +1,7 @@
 """Controller logic on synthetic voltage sequences (no physics)."""
 
 import inspect
+import math
 
 import numpy as np
 import pytest
@@ -355,6 +356,53 @@ def test_with_the_balance_layer_a_lost_foot_steps_again_shorter():
     assert c.phase[0] == g.HOLD and c.steps[0] == 0
     assert lifts == g.MAX_RETRIES and len(reach) == 1 + g.MAX_RETRIES
     np.testing.assert_allclose(reach[1:], [reach[0] / 2, reach[0] / 4])
+
+
+def _first_swing(balance, tilt_roll=0.0, scuff_ticks=(4,)):
+    """Drive one table2 through its first swing with the swing foot reading
+    ground contact at the given ticks of each SWING (a scuff early in the
+    swing); the IMU reads the body rolled by tilt_roll [rad] after the
+    calibration. Returns the phases seen from the first SWING on."""
+    c = controllers.make("table2", 1, {"balance": balance})
+    still = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 9.81]])
+    tilted = np.array([[0.0, 0.0, 0.0, 0.0, 9.81 * math.sin(tilt_roll),
+                        9.81 * math.cos(tilt_roll)]])  # fmt: skip
+    t, k_swing, seen = 0.0, 0, []
+    while t < 6 and c.steps[0] == 0:
+        v = loaded_stance(t, c)
+        if c.phase[0] == g.SWING:
+            if k_swing in scuff_ticks:
+                v[0, 1 - c.stance[0]] = HIGH
+            k_swing += 1
+        else:
+            k_swing = 0
+        imu = still if t < 0.5 else tilted
+        c.step(v, t, imu if balance == "imu" else None)
+        if seen or c.phase[0] == g.SWING:
+            seen.append(int(c.phase[0]))
+        t += DT
+    return c, seen
+
+
+def test_with_the_balance_layer_a_scuffed_swing_is_lifted_again():
+    """balance = "imu": a swing foot that touches in the first part of its
+    swing with the body upright is lifted again (once a step) instead of
+    landing where it started; touching again it lands. Tilted (the body
+    tipping onto that foot), or without the layer, it lands at once."""
+    early = g.SCUFF_FRACTION * controllers.Table2Config().swing_time / DT
+
+    def relifts(seen):
+        pairs = zip(seen[:-1], seen[1:], strict=True)
+        return sum(a == g.SWING and b == g.LIFT for a, b in pairs)
+
+    c, seen = _first_swing("imu")
+    assert seen[0] == g.SWING and seen.index(g.LIFT) <= early
+    assert relifts(seen) == g.MAX_SCUFFS and seen[-1] == g.SHIFT
+    assert c.steps[0] == 1 and c.scuffs[0] == 0  # reset for the next step
+    for balance, roll in (("imu", 3 * g.SCUFF_TILT), ("none", 0.0)):
+        c, seen = _first_swing(balance, tilt_roll=roll)
+        assert g.LIFT not in seen and c.steps[0] == 1, balance
+        assert seen.index(g.SHIFT) <= early  # landed where it was
 
 
 def test_open_loop_puts_the_foot_down_on_its_clock():
