@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from khr3hv import robot
-from khr3hv.sensor import OUTPUTS
+from khr3hv.sensor import OUTPUT_UNITS, OUTPUTS
 
 SIDES = robot.SIDES
 ARROW_SCALE = 0.005  # [m/N] of the pad-force arrows
@@ -326,8 +326,9 @@ SIDE_COLOURS = {"left": [40, 120, 220], "right": [220, 80, 40]}
 V_OUT_COLOUR = [30, 150, 60]
 ADC_COLOUR = [150, 50, 200]
 V_REF_COLOUR = [90, 90, 90]
-# Series names (legends) with their units.
-UNITS = {"f_press": "N", "z": "m", "V_out": "V", "adc": "V", "foot_z": "m"}
+# Series names (legends) with their units: the sensor's outputs', the ADC
+# reading in volts and the foot height
+UNITS = {**dict(zip(OUTPUTS, OUTPUT_UNITS, strict=True)), "adc": "V", "foot_z": "m"}
 # the IMU's series and their legends
 IMU_SERIES = {
     "gyro": [f"gyro {c} [rad/s]" for c in "xyz"],

@@ -36,21 +36,6 @@ IMU_SITE = "imu"
 IMU_SENSORS = ("torso_gyro", "torso_acc")
 
 
-def arm_joints(side: str) -> tuple[str, ...]:
-    _check_side(side)
-    return tuple(f"{side}_{j}" for j in ARM_JOINTS)
-
-
-def leg_joints(side: str) -> tuple[str, ...]:
-    _check_side(side)
-    return tuple(f"{side}_{j}" for j in LEG_JOINTS)
-
-
-def _check_side(side: str) -> None:
-    if side not in SIDES:
-        raise ValueError(f"side is {side!r}; allowed: {SIDES}")
-
-
 # Joint ranges [rad]: legs and head from Kondo sample motions, arms from the
 # servo's 270 deg; roll ranges mirror left/right (same axis on both sides).
 def _deg(lo: float, hi: float) -> tuple[float, float]:
@@ -157,7 +142,6 @@ ARMATURE = 0.005  # [kg m^2] reflected rotor inertia (inferred)
 FRICTIONLOSS = 0.02  # [N m] gear friction (inferred)
 KP = 20.0  # [N m/rad] position gain (inferred)
 KV = 0.2  # [N m s/rad] servo derivative gain, inside the torque clamp (inferred)
-SERVO_MASS = 0.0415  # [kg]
 # Step-test margin over MAX_SPEED with no external load: joint coupling only.
 SPEED_MARGIN = 0.01
 

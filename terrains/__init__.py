@@ -2,7 +2,9 @@
 and friction, as small typed configs with named presets.
 
     t = khr3hv.terrains.get("non-smooth-soft")   # or a .toml path
-    t.add_to(spec)                               # before spec.compile()
+    # before spec.compile(); a compliant ground springs the bodies that
+    # stand on it (khr3hv.scene.build_spec names the robot's soles)
+    t.add_to(spec, feet=["left_sole", "right_sole"])
     t.metadata()
 
 See docs/terrains.md for the definitions and the k_g mapping.

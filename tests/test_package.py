@@ -1,6 +1,5 @@
 """The installed package carries everything it needs."""
 
-import importlib
 import os
 import subprocess
 import sys
@@ -22,9 +21,16 @@ def test_assets_and_plugin_ship_with_the_package():
     assert lib.is_file() and lib.parent == Path(khr3hv.__file__).parent
 
 
-def test_subpackages_import_from_the_package():
-    for name in ("khr3hv.controllers", "khr3hv.terrains", "khr3hv.sensor"):
-        importlib.import_module(name)
+@pytest.mark.parametrize(
+    "name", ["khr3hv.controllers", "khr3hv.terrains", "khr3hv.sensor", "khr3hv.cli"]
+)
+def test_each_subpackage_imports_first_in_a_fresh_interpreter(name):
+    """Imported first, alone (this suite's process has them all already):
+    no module depends on another having been imported before it."""
+    r = subprocess.run(
+        [sys.executable, "-c", f"import {name}"], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
 
 
 def test_plugin_loads_idempotently_and_compiles():

@@ -137,7 +137,8 @@ def test_bad_arguments():
 def test_runs_in_batch():
     """The speed limit and the sensors use no Python callbacks: Batch takes the
     model."""
-    batch = pytest.importorskip("mujoco.batch")
+    import mujoco.batch as batch  # pinned with mujoco: never absent
+
     m = scene.build_model()
     sim = batch.Batch(m, 2, 1)
     d = mujoco.MjData(m)
