@@ -8,6 +8,7 @@ import os
 import sys
 
 from khr3hv.cli import error
+from khr3hv.config import EpisodeConfig
 
 ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
 
@@ -20,7 +21,9 @@ def register(subparsers) -> None:
     )
     p.add_argument("--env", required=True, choices=ENV_NAMES, help="environment")
     p.add_argument(
-        "--terrain", default="non-smooth-soft", help="preset name or .toml path"
+        "--terrain",
+        default=EpisodeConfig.terrain,  # run's ground
+        help=f"preset name or .toml path (default {EpisodeConfig.terrain}, as run)",
     )
     p.add_argument("--seed", type=int, default=0, help="first episode's seed")
     p.add_argument(
