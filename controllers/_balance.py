@@ -246,6 +246,10 @@ class Balance:
         self.roughness[ids] = np.maximum(d, c.roughness_decay * self.roughness[ids])
         self.touch_height[ids] = height
 
+    def upright(self, limit: float) -> np.ndarray:
+        """(nsim,) bool: both tilt estimates under `limit` [rad]."""
+        return (np.abs(self.filter.tilt) < limit).all(1)
+
     def step_length(self) -> np.ndarray:
         """(nsim,) [m] the next swing's step, from the roughness estimate."""
         c = self.config

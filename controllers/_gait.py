@@ -483,8 +483,7 @@ class Sequencer(abc.ABC):
             )
             if scuff.any():
                 # not a body tipping onto the foot: that foot must land
-                tilt = np.abs(self.balance.filter.tilt)
-                scuff &= (tilt < SCUFF_TILT).all(1)
+                scuff &= self.balance.upright(SCUFF_TILT)
             self.scuffs[scuff] += 1
             new[scuff] = LIFT
             r = rows[scuff]

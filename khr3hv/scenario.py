@@ -368,7 +368,10 @@ def execute(
         figures: list[Path] = []
         if bg is not None:
             figures, warnings = bg.finish(
-                R.arrays(), tmp, plot_kw=plot_kw, flush_timeout=flush_timeout
+                R.arrays() if plots else None,
+                tmp,
+                plot_kw=plot_kw,
+                flush_timeout=flush_timeout,
             )
             for w in warnings:
                 print(f"khr3hv run: warning: {w}", file=sys.stderr)
