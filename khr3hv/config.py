@@ -21,13 +21,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from khr3hv.cli import did_you_mean
+from khr3hv.fields import ConfigError, Limit, check, field, limit
 from khr3hv.imu import IMUConfig
 from khr3hv.mcu import ADCConfig
 from khr3hv.sensor import DEFAULT_PRESET
@@ -40,75 +40,6 @@ DEFAULT_CONTROLLER = "table2"
 SEED_MAX = 2**31 - 1
 
 
-class ConfigError(ValueError):
-    """A bad scenario field; the message names it and what it may be."""
-
-
-@dataclass(frozen=True)
-class Limit:
-    """What a run field may hold: kind (float, int or bool) and for numbers
-    the range [lo, hi] (lo excluded when lo_open; hi None: no upper bound)."""
-
-    kind: type
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    unit: str = ""
-    help: str = ""
-
-    def words(self) -> str:
-        """The allowed values in words, e.g. "in (0, 3600] s"."""
-        if self.kind is bool:
-            return "true or false"
-        if self.kind is int:
-            if self.hi is None:
-                return f"an integer >= {self.lo}"
-            return f"an integer in [{self.lo}, {self.hi}]"
-        top = "pi" if self.hi == math.pi else f"{self.hi:g}"
-        return f"in {'(' if self.lo_open else '['}{self.lo:g}, {top}] {self.unit}"
-
-    def check(self, value: Any, name: str) -> Any:
-        """value as this kind, or a ConfigError naming it (`name`)."""
-        bad = ConfigError(f"{name} = {value!r}: must be {self.words()}")
-        if self.kind is bool:
-            if not isinstance(value, bool):
-                raise bad
-            return value
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise bad
-        out = ConfigError(f"{name} = {value!r} is out of range: must be {self.words()}")
-        if self.kind is int:
-            if not isinstance(value, numbers.Integral):
-                raise bad
-            if value < self.lo or (self.hi is not None and value > self.hi):
-                raise out
-            return int(value)
-        v = float(value)
-        low_ok = self.lo < v if self.lo_open else self.lo <= v
-        if not (math.isfinite(v) and low_ok and (self.hi is None or v <= self.hi)):
-            raise out
-        return v
-
-
-def _field(default: Any, limit: Limit) -> Any:
-    return dataclasses.field(default=default, metadata={"limit": limit})
-
-
-def limit(cls: type, name: str) -> Limit:
-    """The Limit of run field `name` of dataclass cls."""
-    return {f.name: f for f in dataclasses.fields(cls)}[name].metadata["limit"]
-
-
-def _check_limits(obj: Any) -> None:
-    """Check (and convert) obj's fields that carry a Limit; errors name them
-    as Class.field."""
-    for f in dataclasses.fields(obj):
-        lim = f.metadata.get("limit")
-        if lim is not None:
-            name = f"{type(obj).__name__}.{f.name}"
-            object.__setattr__(obj, f.name, lim.check(getattr(obj, f.name), name))
-
-
 @dataclass(kw_only=True, frozen=True)
 class EpisodeFields:
     """The [run] fields every episode of a batch shares: duration [s];
@@ -116,21 +47,21 @@ class EpisodeFields:
     drawn uniformly in +-these from the episode seed; vary_terrain_seed: the
     episode seed also seeds generated terrain (rough height fields)."""
 
-    duration: float = _field(
+    duration: float = field(
         10.0, Limit(float, 0.0, 3600.0, lo_open=True, unit="s", help="simulated time")
     )
-    perturb_xy: float = _field(
+    perturb_xy: float = field(
         0.002, Limit(float, 0.0, 0.05, unit="m", help="initial torso offset, +-")
     )
-    perturb_yaw: float = _field(
+    perturb_yaw: float = field(
         0.02, Limit(float, 0.0, math.pi, unit="rad", help="initial heading, +-")
     )
-    vary_terrain_seed: bool = _field(
+    vary_terrain_seed: bool = field(
         True, Limit(bool, help="the episode seed also seeds generated terrain")
     )
 
     def __post_init__(self) -> None:
-        _check_limits(self)
+        check(self, f"{type(self).__name__}.")
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -162,7 +93,7 @@ class RunConfig(EpisodeFields):
     """[run]: the episode fields and the episode's seed."""
 
     # numpy's and Parquet's integers hold it, and a sweep's seeds s + j too
-    seed: int = _field(0, Limit(int, 0, SEED_MAX, help="episode seed"))
+    seed: int = field(0, Limit(int, 0, SEED_MAX, help="episode seed"))
 
 
 def check_ticks(duration: float, period: float, name: str = "duration") -> None:

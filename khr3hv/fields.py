@@ -1,14 +1,162 @@
-"""Shared by the config loaders: reading a TOML file with one set of clear
-errors, and type checks (a field whose default is a number, or a tuple of
-numbers, must be given one, and the error names it)."""
+"""The field schema and what the config loaders share.
+
+Every configurable field is declared once, on its dataclass, with
+`field(default, Limit(...))`: its kind, range, unit and help. `check(obj)`
+validates (and converts) an instance's fields with one message format,
+`NAME = VALUE is out of range: must be WORDS`; `limits(cls)` and `table(cls)`
+give the declarations to the loaders, the command line's help and the docs.
+
+Also here: reading a TOML file with one set of clear errors, and type checks
+(a field whose default is a number, or a tuple of numbers, must be given
+one, and the error names it)."""
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+
+class ConfigError(ValueError):
+    """A bad configuration field; the message names it and what it may be."""
+
+
+@dataclass(frozen=True)
+class Limit:
+    """What a field may hold: its kind (float, int, bool or str); for numbers
+    the range from lo to hi (None: unbounded; lo_open / hi_open exclude the
+    end), for strings the allowed choices; its unit and a one-line help."""
+
+    kind: type
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    unit: str = ""
+    help: str = ""
+    choices: tuple = ()
+
+    def words(self) -> str:
+        """The allowed values in words, e.g. "in (0, 3600] s"."""
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return f"one of {list(self.choices)}"
+        if self.kind is int:
+            if self.hi is None:
+                return f"an integer >= {self.lo}"
+            return f"an integer in [{self.lo}, {self.hi}]"
+        if self.lo is None and self.hi is None:
+            return f"a finite number {self.unit}".rstrip()
+        if self.hi is None:
+            op = ">" if self.lo_open else ">="
+            return f"{op} {self.lo:g} {self.unit}".rstrip()
+        if self.lo is None:
+            op = "<" if self.hi_open else "<="
+            return f"{op} {self.hi:g} {self.unit}".rstrip()
+        top = "pi" if self.hi == math.pi else f"{self.hi:g}"
+        left, right = "(["[not self.lo_open], ")]"[not self.hi_open]
+        return f"in {left}{self.lo:g}, {top}{right} {self.unit}".rstrip()
+
+    def allows(self, value: Any) -> bool:
+        """Whether value is of this kind and in range (no conversion)."""
+        try:
+            self.convert(value, "")
+        except ConfigError:
+            return False
+        return True
+
+    def convert(self, value: Any, name: str) -> Any:
+        """value as this kind, or a ConfigError naming it (`name`)."""
+        bad = ConfigError(f"{name} = {value!r} is out of range: must be {self.words()}")
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise bad
+            return value
+        if self.kind is str:
+            if value not in self.choices:
+                raise bad
+            return value
+        if self.kind is int:
+            if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+                raise bad
+            if value < self.lo or (self.hi is not None and value > self.hi):
+                raise bad
+            return int(value)
+        if not number(value):
+            raise bad
+        v = float(value)
+        lo_ok = self.lo is None or (self.lo < v if self.lo_open else self.lo <= v)
+        hi_ok = self.hi is None or (v < self.hi if self.hi_open else v <= self.hi)
+        if not (math.isfinite(v) and lo_ok and hi_ok):
+            raise bad
+        return v
+
+    check = convert  # the loaders' name for it
+
+
+def field(default: Any = dataclasses.MISSING, limit: Limit | None = None, **kw) -> Any:
+    """A dataclass field whose value `check` validates against `limit`."""
+    if limit is None:
+        raise TypeError("field() needs a Limit")
+    meta = {**kw.pop("metadata", {}), "limit": limit}
+    return dataclasses.field(default=default, metadata=meta, **kw)
+
+
+def limits(cls_or_obj: Any) -> dict[str, Limit]:
+    """The declared Limit of each field of a dataclass (or instance)."""
+    return {
+        f.name: f.metadata["limit"]
+        for f in dataclasses.fields(cls_or_obj)
+        if "limit" in f.metadata
+    }
+
+
+def limit(cls: type, name: str) -> Limit:
+    """The Limit of field `name` of dataclass cls."""
+    return limits(cls)[name]
+
+
+def check(obj: Any, prefix: str = "") -> None:
+    """Check (and convert, e.g. 1 -> 1.0) every field of dataclass instance
+    obj that declares a Limit; the first bad one raises ConfigError naming it
+    as prefix + field ("bits", or "EpisodeConfig.duration")."""
+    for name, lim in limits(obj).items():
+        value = lim.convert(getattr(obj, name), prefix + name)
+        if value is not getattr(obj, name):
+            object.__setattr__(obj, name, value)
+
+
+def table(cls: type) -> list[tuple[str, str, str, str, str]]:
+    """(field, kind, default, allowed, help) for each declared field of cls:
+    the rows of a parameter table in the docs or in --help."""
+    rows = []
+    for f in dataclasses.fields(cls):
+        lim = f.metadata.get("limit")
+        if lim is None:
+            continue
+        d = f.default if f.default is not dataclasses.MISSING else None
+        shown = (
+            "pi"
+            if d == math.pi
+            else repr(d).lower()
+            if isinstance(d, bool)
+            else repr(d)
+        )
+        help = f"{lim.help} [{lim.unit}]" if lim.unit else lim.help
+        rows.append((f.name, lim.kind.__name__, shown, lim.words(), help))
+    return rows
+
+
+def markdown_table(cls: type) -> str:
+    """table(cls) as a Markdown table."""
+    lines = ["| field | kind | default | allowed | meaning |", "|---|---|---|---|---|"]
+    lines += ["| " + " | ".join((f"`{r[0]}`", *r[1:])) + " |" for r in table(cls)]
+    return "\n".join(lines)
 
 
 def number(v: Any) -> bool:
