@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from khr3hv import fields
 from khr3hv.cli import did_you_mean
 from khr3hv.fields import ConfigError, Limit, check, field, limit
 from khr3hv.imu import IMUConfig
@@ -191,32 +192,69 @@ def episode_fields(obj: Any) -> dict:
 # -- field lists -------------------------------------------------------------
 
 
-def section_fields(section: str) -> list[str]:
-    """The fields a section's table accepts, in a stable order."""
+def section_classes(section: str) -> list[tuple[str, type]]:
+    """(name, dataclass) of each class whose fields a section's table takes:
+    one per terrain kind and per controller, else one."""
     from khr3hv import controllers, sensor, terrains
 
     if section == "terrain":
-        names = set()
-        for cls in terrains.kinds().values():
-            names |= {f.name for f in dataclasses.fields(cls)}
-        # base_dir is where a heightmap's image path is resolved from: set
-        # by the loader from the file that names it, not a field to give
-        names.discard("base_dir")
-        return ["preset", "kind", *sorted(names)]
-    if section == "sensor":
-        return ["preset", "pads", *_names(sensor.SensorParams)]
+        return sorted(terrains.kinds().items())
     if section == "controller":
-        names = set()
-        for n in controllers.names():
-            names |= set(_names(controllers.config_class(n)))
+        return [(n, controllers.config_class(n)) for n in controllers.names()]
+    one = {
+        "sensor": sensor.SensorParams,
+        "adc": ADCConfig,
+        "imu": IMUConfig,
+        "run": RunConfig,
+    }
+    if section not in one:
+        raise KeyError(section)
+    return [(section, one[section])]
+
+
+def section_fields(section: str) -> list[str]:
+    """The fields a section's table accepts, in a stable order."""
+    names = {n: None for _, cls in section_classes(section) for n in _names(cls)}
+    # base_dir is where a heightmap's image path is resolved from: set by the
+    # loader from the file that names it, not a field to give
+    names.pop("base_dir", None)
+    if section == "terrain":
+        return ["preset", "kind", *sorted(names)]
+    if section == "controller":
         return ["name", *sorted(names)]
-    if section == "adc":
-        return _names(ADCConfig)
-    if section == "imu":
-        return _names(IMUConfig)
-    if section == "run":
-        return _names(RunConfig)
-    raise KeyError(section)
+    if section == "sensor":
+        return ["preset", "pads", *names]
+    return list(names)
+
+
+def field_limit(path: str) -> Limit | None:
+    """The declared Limit of section.field (the first class of the section
+    that declares it), or None for a field without one (preset, name)."""
+    section, _, name = path.partition(".")
+    for _, cls in section_classes(section):
+        lim = fields.limits(cls).get(name)
+        if lim is not None:
+            return lim
+    return None
+
+
+def fields_markdown() -> str:
+    """Every configurable field, one table per class, as docs/fields.md
+    shows them: generated from the field declarations."""
+    titles = {
+        "terrain": "terrain kind",
+        "controller": "controller",
+    }
+    out = []
+    for section in SECTIONS:
+        for name, cls in section_classes(section):
+            if not fields.limits(cls):
+                continue
+            head = f"`[{section}]`"
+            if section in titles:
+                head += f", {titles[section]} `{name}`"
+            out += [f"## {head}", "", fields.markdown_table(cls), ""]
+    return "\n".join(out)
 
 
 def near_miss(word: str, allowed) -> str:

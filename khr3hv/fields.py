@@ -50,17 +50,13 @@ class Limit:
             if self.hi is None:
                 return f"an integer >= {self.lo}"
             return f"an integer in [{self.lo}, {self.hi}]"
-        if self.lo is None and self.hi is None:
-            return f"a finite number {self.unit}".rstrip()
-        if self.hi is None:
-            op = ">" if self.lo_open else ">="
-            return f"{op} {self.lo:g} {self.unit}".rstrip()
-        if self.lo is None:
-            op = "<" if self.hi_open else "<="
-            return f"{op} {self.hi:g} {self.unit}".rstrip()
-        top = "pi" if self.hi == math.pi else f"{self.hi:g}"
-        left, right = "(["[not self.lo_open], ")]"[not self.hi_open]
-        return f"in {left}{self.lo:g}, {top}{right} {self.unit}".rstrip()
+        left = "(" if self.lo_open or self.lo is None else "["
+        right = ")" if self.hi_open or self.hi is None else "]"
+        low = "-inf" if self.lo is None else f"{self.lo:g}"
+        top = (
+            "inf" if self.hi is None else "pi" if self.hi == math.pi else f"{self.hi:g}"
+        )
+        return f"in {left}{low}, {top}{right} {self.unit}".rstrip()
 
     def allows(self, value: Any) -> bool:
         """Whether value is of this kind and in range (no conversion)."""
@@ -140,15 +136,13 @@ def table(cls: type) -> list[tuple[str, str, str, str, str]]:
         if lim is None:
             continue
         d = f.default if f.default is not dataclasses.MISSING else None
-        shown = (
-            "pi"
-            if d == math.pi
-            else repr(d).lower()
-            if isinstance(d, bool)
-            else repr(d)
-        )
-        help = f"{lim.help} [{lim.unit}]" if lim.unit else lim.help
-        rows.append((f.name, lim.kind.__name__, shown, lim.words(), help))
+        if isinstance(d, bool):
+            shown = str(d).lower()
+        elif isinstance(d, float):
+            shown = "pi" if d == math.pi else f"{d:.6g}"
+        else:
+            shown = repr(d)
+        rows.append((f.name, lim.kind.__name__, shown, lim.words(), lim.help))
     return rows
 
 

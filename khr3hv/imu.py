@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from khr3hv.fields import check_numbers
+from khr3hv.fields import Limit, check, field
 from khr3hv.mcu import NoiseStream, seed_list
 
 G = 9.80665  # [m/s^2] standard gravity: the datasheet's g
@@ -41,39 +41,44 @@ class IMUConfig:
     errors, each axis uniform in +-this per episode; scale_error: gain
     error, each axis uniform in +-this per episode."""
 
-    gyro_range: float = math.radians(250.0)  # FS_SEL = 0
-    accel_range: float = 2 * G  # AFS_SEL = 0
-    bits: int = 16
-    # 0.005 deg/s/sqrt(Hz) over the 42 Hz gyro low-pass (DLPF_CFG = 3)
-    gyro_noise: float = math.radians(0.005 * math.sqrt(42.0))
-    # 400 ug/sqrt(Hz) over the 44 Hz accelerometer low-pass
-    accel_noise: float = 400e-6 * G * math.sqrt(44.0)
-    gyro_bias: float = math.radians(20.0)  # initial ZRO tolerance
-    accel_bias: float = 0.05 * G  # zero-g tolerance, x and y (z: 80 mg)
-    scale_error: float = 0.03  # sensitivity tolerance, both parts
+    gyro_range: float = field(
+        math.radians(250.0),  # FS_SEL = 0
+        Limit(
+            float, 0.0, 100.0, lo_open=True, unit="rad/s", help="gyro full scale, +-"
+        ),
+    )
+    accel_range: float = field(
+        2 * G,  # AFS_SEL = 0
+        Limit(
+            float, 0.0, 100 * G, lo_open=True, unit="m/s^2", help="accel full scale, +-"
+        ),
+    )
+    bits: int = field(16, Limit(int, 8, 24, help="converter word length"))
+    gyro_noise: float = field(
+        # 0.005 deg/s/sqrt(Hz) over the 42 Hz gyro low-pass (DLPF_CFG = 3)
+        math.radians(0.005 * math.sqrt(42.0)),
+        Limit(float, 0.0, 1.0, unit="rad/s", help="gyro white noise std per sample"),
+    )
+    accel_noise: float = field(
+        # 400 ug/sqrt(Hz) over the 44 Hz accelerometer low-pass
+        400e-6 * G * math.sqrt(44.0),
+        Limit(float, 0.0, 10.0, unit="m/s^2", help="accel white noise std per sample"),
+    )
+    gyro_bias: float = field(
+        math.radians(20.0),  # initial ZRO tolerance
+        Limit(float, 0.0, 1.0, unit="rad/s", help="zero-rate error, +- per episode"),
+    )
+    accel_bias: float = field(
+        0.05 * G,  # zero-g tolerance, x and y (z: 80 mg)
+        Limit(float, 0.0, 10.0, unit="m/s^2", help="zero-g error, +- per episode"),
+    )
+    scale_error: float = field(
+        0.03,  # sensitivity tolerance, both parts
+        Limit(float, 0.0, 0.5, help="gain error, +- per episode (fraction)"),
+    )
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.bits, int) and 8 <= self.bits <= 24):
-            raise ValueError(f"bits = {self.bits!r}: must be an integer in [8, 24]")
-        check_numbers(IMUConfig, vars(self))
-        limits = {
-            "gyro_range": (0.0, 100.0, "rad/s"),
-            "accel_range": (0.0, 100 * G, "m/s^2"),
-            "gyro_noise": (0.0, 1.0, "rad/s"),
-            "accel_noise": (0.0, 10.0, "m/s^2"),
-            "gyro_bias": (0.0, 1.0, "rad/s"),
-            "accel_bias": (0.0, 10.0, "m/s^2"),
-            "scale_error": (0.0, 0.5, ""),
-        }
-        for name, (lo, hi, unit) in limits.items():
-            x = getattr(self, name)
-            ranged = (lo < x if name.endswith("range") else lo <= x) and x <= hi
-            if not (math.isfinite(x) and ranged):
-                left = "(" if name.endswith("range") else "["
-                raise ValueError(
-                    f"{name} = {x!r} is out of range: must be in "
-                    f"{left}{lo:g}, {hi:g}] {unit}".rstrip()
-                )
+        check(self)
 
     def lsb(self) -> np.ndarray:
         """(6,) SI units per count: gyro axes, then accelerometer axes."""

@@ -9,13 +9,12 @@ own seed, so an episode's noise does not depend on the batch it runs in.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from khr3hv.fields import check_numbers
+from khr3hv.fields import Limit, check, field
 
 _BLOCK = 1024  # samples drawn per refill: keeps the per-sim loop off the hot path
 
@@ -26,29 +25,21 @@ class ADCConfig:
     period [s]: sampling (= control) period; noise [V]: std of Gaussian noise
     added to V_out before quantisation."""
 
-    bits: int = 10
-    full_scale: float = 5.0
-    period: float = 0.01
-    noise: float = 0.0
+    bits: int = field(10, Limit(int, 1, 24, help="ADC resolution (Arduino Uno: 10)"))
+    full_scale: float = field(
+        5.0, Limit(float, 0.0, 50.0, lo_open=True, unit="V", help="input range 0..")
+    )
+    # at least one 1 ms physics step, at most 1 s
+    period: float = field(
+        0.01,
+        Limit(float, 0.001, 1.0, unit="s", help="sampling (= control) period"),
+    )
+    noise: float = field(
+        0.0, Limit(float, 0.0, 1.0, unit="V", help="Gaussian noise std on V_out")
+    )
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.bits, int) and 1 <= self.bits <= 24):
-            raise ValueError(f"bits = {self.bits!r}: must be an integer in [1, 24]")
-        check_numbers(ADCConfig, vars(self))
-        if not (math.isfinite(self.full_scale) and 0 < self.full_scale <= 50):
-            raise ValueError(
-                f"full_scale = {self.full_scale!r} is out of range: "
-                "must be in (0, 50] V"
-            )
-        # a control period of at least one 1 ms physics step, at most 1 s
-        if not (math.isfinite(self.period) and 1e-3 <= self.period <= 1):
-            raise ValueError(
-                f"period = {self.period!r} is out of range: must be in [0.001, 1] s"
-            )
-        if not (math.isfinite(self.noise) and 0 <= self.noise <= 1):
-            raise ValueError(
-                f"noise = {self.noise!r} is out of range: must be in [0, 1] V"
-            )
+        check(self)
 
     @property
     def levels(self) -> int:

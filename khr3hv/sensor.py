@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from khr3hv._native import PLUGIN_NAME, plugin_circuits, plugin_keys, plugin_limits
+from khr3hv.fields import ConfigError, Limit, check, field, limits
 
 # Order of the plugin's outputs in sensordata.
 OUTPUTS = ("f_press", "z", "sigma", "R", "V_sensor", "V_out", "saturated")
@@ -35,6 +36,15 @@ F_REF, OMEGA_MAX, ZETA_MIN = plugin_limits()
 # defaults are these (the plugin uses them for a key left out of the MJCF).
 _KEYS = plugin_keys()
 _DEFAULT = {k: v[0] for k, v in _KEYS.items()}
+
+
+def _key(name: str, unit: str, help: str) -> float:
+    """A SensorParams field: the plugin key's default and its range."""
+    zero_ok = _KEYS[name][1]
+    lim = Limit(float, 0.0, None, lo_open=not zero_ok, unit=unit, help=help)
+    return field(_DEFAULT[name], lim)
+
+
 # the keys that only one readout circuit has
 _CIRCUIT_KEYS = {
     c: tuple(k for k, v in _KEYS.items() if v[2] == i) for i, c in enumerate(CIRCUITS)
@@ -61,68 +71,43 @@ class SensorParams:
     KHR-3HV foot, the plugin's own (its key table in flexiforce.c); the
     reason for each number is in docs/sensor.md."""
 
-    # seismic mass [kg]: the active disc's mass
-    ms: float = _DEFAULT["ms"]
-    # damping [N s/m]: damping ratio ~0.7
-    bs: float = _DEFAULT["bs"]
-    # linear stiffness [N/m]: ~2 um at 20 N
-    ks: float = _DEFAULT["ks"]
-    # cubic stiffness [N/m^3]: ~20 % of the force at 20 N
-    kn: float = _DEFAULT["kn"]
-    # Young's modulus [Pa]: PET, 3.2-5.0 GPa
-    young: float = _DEFAULT["young"]
-    # L [m]: A201 sensing diameter
-    length: float = _DEFAULT["length"]
-    # W [m]: A201 width
-    width: float = _DEFAULT["width"]
-    # H [m]: A201 thickness
-    height: float = _DEFAULT["height"]
-    # piezoresistive coefficient [1/Pa]: R falls 70 % at 20 N
-    pi: float = _DEFAULT["pi"]
-    # stress-free resistance [Ohm]: datasheet "> 1 MOhm"
-    r0: float = _DEFAULT["r0"]
-    # resistance floor [Ohm]: saturation below it
-    rmin: float = _DEFAULT["rmin"]
-    # drive current I [A]: V_sensor = 1 V unloaded
-    current: float = _DEFAULT["current"]
-    # readout: "divider" or "inverting"
-    circuit: str = CIRCUITS[0]
-    # divider supply [V]: Arduino 5 V
-    supply: float = _DEFAULT["supply"]
-    # divider measuring resistor [Ohm]
-    rm: float = _DEFAULT["rm"]
-    # inverting drive voltage magnitude [V]: Tekscan 0.25-1.25 V
-    vt: float = _DEFAULT["vt"]
-    # inverting feedback resistor [Ohm]: Tekscan 1k-100k
-    rf: float = _DEFAULT["rf"]
+    ms: float = _key("ms", "kg", "seismic mass: the active disc's mass")
+    bs: float = _key("bs", "N s/m", "damping: damping ratio ~0.7")
+    ks: float = _key("ks", "N/m", "linear stiffness: ~2 um at 20 N")
+    kn: float = _key("kn", "N/m^3", "cubic stiffness: ~20 % of the force at 20 N")
+    young: float = _key("young", "Pa", "Young's modulus: PET, 3.2-5.0 GPa")
+    length: float = _key("length", "m", "length L: A201 sensing diameter")
+    width: float = _key("width", "m", "width W: A201 width")
+    height: float = _key("height", "m", "thickness H: A201 thickness")
+    pi: float = _key("pi", "1/Pa", "piezoresistive coefficient: R falls 70 % at 20 N")
+    r0: float = _key("r0", "Ohm", 'stress-free resistance: datasheet "> 1 MOhm"')
+    rmin: float = _key("rmin", "Ohm", "resistance floor: saturation below it")
+    current: float = _key("current", "A", "drive current I: V_sensor = 1 V unloaded")
+    circuit: str = field(
+        CIRCUITS[0], Limit(str, choices=CIRCUITS, help="readout circuit")
+    )
+    supply: float = _key("supply", "V", "divider supply: Arduino 5 V")
+    rm: float = _key("rm", "Ohm", "divider measuring resistor")
+    vt: float = _key(
+        "vt", "V", "inverting drive voltage magnitude: Tekscan 0.25-1.25 V"
+    )
+    rf: float = _key("rf", "Ohm", "inverting feedback resistor: Tekscan 1k-100k")
 
     def __post_init__(self) -> None:
-        if self.circuit not in CIRCUITS:
-            raise ValueError(
-                f"sensor field 'circuit' is {self.circuit!r}; allowed: {CIRCUITS}"
-            )
+        check(self)
         for f in dataclasses.fields(self):
-            if f.name == "circuit":
-                continue
             x = getattr(self, f.name)
-            if isinstance(x, bool) or not isinstance(x, int | float):
-                raise ValueError(f"sensor field {f.name!r} must be a number, got {x!r}")
-            zero_ok = _KEYS[f.name][1]
-            rng = "[0, inf)" if zero_ok else "(0, inf)"
-            if not math.isfinite(x) or (x < 0 if zero_ok else x <= 0):
-                raise ValueError(
-                    f"sensor field {f.name!r} = {x!r} is out of range; allowed {rng}"
-                )
-            if 0 < abs(x) < sys.float_info.min:
+            if f.name != "circuit" and 0 < abs(x) < sys.float_info.min:
                 # the plugin's strtod refuses a subnormal too (ERANGE)
-                raise ValueError(
-                    f"sensor field {f.name!r} = {x!r} is out of range: below the "
-                    f"smallest normal double {sys.float_info.min:g}; allowed {rng}"
+                raise ConfigError(
+                    f"{f.name} = {x!r} is out of range: below the smallest normal "
+                    f"double {sys.float_info.min:g}; must be "
+                    f"{limits(self)[f.name].words()}"
                 )
         if self.rmin >= self.r0:
-            raise ValueError(
-                f"sensor field 'rmin' = {self.rmin!r} must be below r0 = {self.r0!r}"
-                "; allowed range (0, r0)"
+            raise ConfigError(
+                f"rmin = {self.rmin!r} is out of range: must be in (0, r0) Ohm, "
+                f"below r0 = {self.r0!r}"
             )
         self._check_dynamics()
 
@@ -136,18 +121,19 @@ class SensorParams:
                 other = f"'kn' <= {(kmax - self.ks) / (3 * z * z):.6g}"
             else:
                 other = f"'ks' <= {kmax:.6g} and 'kn' = 0"
-            raise ValueError(
-                f"sensor fields 'ms' = {self.ms!r}, 'ks' = {self.ks!r}, 'kn' = "
-                f"{self.kn!r} give a natural frequency sqrt((ks + 3 kn z^2) / ms) "
-                f"of {omega:.6g} rad/s at {F_REF:g} N; allowed at most "
+            raise ConfigError(
+                f"ms = {self.ms!r} is out of range with ks = {self.ks!r}, kn = "
+                f"{self.kn!r}: they give a natural frequency "
+                f"sqrt((ks + 3 kn z^2) / ms) of {omega:.6g} rad/s at {F_REF:g} N; "
+                "allowed at most "
                 f"{OMEGA_MAX:g} rad/s: 'ms' >= {k / OMEGA_MAX**2:.6g}, or with "
                 f"this ms {other}"
             )
         root = math.sqrt(self.ms) * math.sqrt(k)  # not sqrt(ms k): no overflow
         bmin = 2 * ZETA_MIN * root
         if not self.bs >= bmin:
-            raise ValueError(
-                f"sensor field 'bs' = {self.bs!r} gives a damping ratio "
+            raise ConfigError(
+                f"bs = {self.bs!r} is out of range: it gives a damping ratio "
                 f"bs / (2 sqrt(ms (ks + 3 kn z^2))) of "
                 f"{self.bs / (2 * root):.6g} at {F_REF:g} N; "
                 f"allowed at least {ZETA_MIN:g}: with these ms, ks, kn the "

@@ -79,7 +79,7 @@ def test_toml_round_trip_and_errors(tmp_path):
     with pytest.raises(ValueError, match="c.toml.*bogus"):
         fit.load_sensor_toml(tmp_path / "c.toml")
     (tmp_path / "d.toml").write_text("r0 = -5.0\n")
-    with pytest.raises(ValueError, match="'r0'.*allowed"):
+    with pytest.raises(ValueError, match="r0 = -5.0 is out of range"):
         fit.load_sensor_toml(tmp_path / "d.toml")
 
 

@@ -297,7 +297,7 @@ def test_sensor_params_are_the_plugin_keys():
         if zero_ok and k != "bs":  # bs = 0 fails the damping ratio instead
             assert getattr(sensor.SensorParams(**{k: 0.0}), k) == 0.0
         elif not zero_ok:
-            with pytest.raises(ValueError, match=rf"'{k}' = 0.0 is out of range"):
+            with pytest.raises(ValueError, match=rf"^{k} = 0.0 is out of range"):
                 sensor.SensorParams(**{k: 0.0})
     assert {k for k, v in keys.items() if v[1]} == {"bs", "kn", "pi"}
     assert (sensor.F_REF, sensor.OMEGA_MAX, sensor.ZETA_MIN) == (100.0, 1e8, 0.002)
@@ -446,7 +446,7 @@ def test_python_params_validate(field, value):
 
 @pytest.mark.parametrize("field", ["ms", "bs", "ks"])
 def test_subnormal_refused_in_python_as_in_the_plugin(field):
-    with pytest.raises(ValueError, match=f"'{field}' = 1e-320 is out of range") as e:
+    with pytest.raises(ValueError, match=f"^{field} = 1e-320 is out of range") as e:
         sensor.SensorParams(**{field: 1e-320})
     assert "smallest normal double" in str(e.value)
     # the smallest normal double itself is a number like any other

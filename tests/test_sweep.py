@@ -805,7 +805,7 @@ def test_hash_covers_nested_preset_files(tmp_path):
     ("text", "words"),
     [
         ("[grid]\nterrain.stiffness = [-1.0]\n", "Flat.stiffness = -1.0"),
-        ("[grid]\nsensor.pi = [-1.0]\n", "'pi' = -1.0"),
+        ("[grid]\nsensor.pi = [-1.0]\n", "= -1.0 is out of range"),
         (
             "[base.run]\nduration = 0.05\n[grid]\nadc.period = [0.01, 0.02]\n",
             "whole number of control periods",
