@@ -99,6 +99,78 @@ class Limit:
     check = convert  # the loaders' name for it
 
 
+@dataclass(frozen=True)
+class OrNone(Limit):
+    """A Limit that also allows None (its help says what None means)."""
+
+    def words(self) -> str:
+        return f"{super().words()} or None"
+
+    def convert(self, value: Any, name: str) -> Any:
+        return None if value is None else super().convert(value, name)
+
+    check = convert
+
+
+@dataclass(frozen=True)
+class TupleOf(Limit):
+    """A tuple with one number per item, each within its Limit; an item's
+    help names it in the words ("(sliding in (0, 10], ...)")."""
+
+    kind: type = tuple
+    items: tuple[Limit, ...] = ()
+
+    def words(self) -> str:
+        # "sliding in (0, 10]", "x > 0 m", but "x: a finite number m"
+        parts = [(i.help, i.words()) for i in self.items]
+        sep = [" " if w[:1] in "i<>" else ": " for _, w in parts]
+        return (
+            "("
+            + ", ".join(h + s + w for (h, w), s in zip(parts, sep, strict=True))
+            + ")"
+        )
+
+    def convert(self, value: Any, name: str) -> Any:
+        bad = out_of_range(name, value, self.words())
+        try:
+            values = tuple(value)
+        except TypeError:
+            raise bad from None
+        if len(values) != len(self.items):
+            raise bad
+        try:
+            return tuple(
+                i.convert(v, name) for i, v in zip(self.items, values, strict=True)
+            )
+        except ConfigError:
+            raise bad from None
+
+    check = convert
+
+
+@dataclass(frozen=True)
+class Text(Limit):
+    """Any string: a name or a path that is checked where it is used."""
+
+    kind: type = str
+
+    def words(self) -> str:
+        return "a string"
+
+    def convert(self, value: Any, name: str) -> Any:
+        if not isinstance(value, str):
+            raise out_of_range(name, value, self.words())
+        return value
+
+    check = convert
+
+
+def out_of_range(name: str, value: Any, words: str) -> ConfigError:
+    """The one message format, for the checks a Limit cannot make (one
+    field against another): `NAME = VALUE is out of range: must be WORDS`."""
+    return ConfigError(f"{name} = {value!r} is out of range: must be {words}")
+
+
 def field(default: Any = dataclasses.MISSING, limit: Limit | None = None, **kw) -> Any:
     """A dataclass field whose value `check` validates against `limit`."""
     if limit is None:

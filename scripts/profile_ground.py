@@ -18,7 +18,7 @@ import time
 
 import mujoco
 import numpy as np
-from khr3hv.terrains import _core
+from khr3hv.terrains import _base
 
 from khr3hv import episode, robot, scene, terrains
 
@@ -35,13 +35,13 @@ VARIANTS = {
 
 @contextlib.contextmanager
 def variant(points=None, condim=None):
-    old = robot.SOLE_POINTS, _core.HFIELD_CONDIM
+    old = robot.SOLE_POINTS, _base.HFIELD_CONDIM
     robot.SOLE_POINTS = points or old[0]
-    _core.HFIELD_CONDIM = condim if condim is not None else old[1]
+    _base.HFIELD_CONDIM = condim if condim is not None else old[1]
     try:
         yield
     finally:
-        robot.SOLE_POINTS, _core.HFIELD_CONDIM = old
+        robot.SOLE_POINTS, _base.HFIELD_CONDIM = old
 
 
 def step_split(terrain, n=1500) -> tuple[float, float, float]:

@@ -10,33 +10,28 @@ and friction, as small typed configs with named presets.
 See docs/terrains.md for the definitions and the k_g mapping.
 """
 
-from ._core import (
+from ._base import (
     CONTACT_SOLIMP,
     CONTACT_SOLREF,
     DESIGN_TIMESTEP,
     GROUND_PRIORITY,
-    KINDS,
     PREFIX,
-    Flat,
-    HeightMap,
-    Obstacles,
-    Rough,
-    Slope,
-    Steps,
     Terrain,
     replace,
 )
-from ._kinds import forget_plugins, from_dict, kind_class, kinds, plugins, register
-from ._registry import (
-    PRESETS,
-    differing_fields,
-    from_table,
-    get,
-    load_toml,
-    make_batch,
-    names,
-    preset,
+from ._batch import differing_fields, make_batch
+from ._boxes import Flat, Obstacles, Slope, Steps
+from ._heightfields import HeightMap, Rough
+from ._kinds import (
+    KINDS,
+    forget_plugins,
+    from_dict,
+    kind_class,
+    kinds,
+    plugins,
+    register,
 )
+from ._registry import PRESETS, from_table, get, load_toml, names, preset
 
 __all__ = [
     "CONTACT_SOLIMP",

@@ -8,8 +8,13 @@ from collections.abc import Callable
 
 from khr3hv import plugins as _plugins
 
-from ._core import KINDS, HeightMap, Terrain
+from ._base import Terrain
+from ._boxes import Flat, Obstacles, Slope, Steps
+from ._heightfields import HeightMap, Rough
 
+KINDS: dict[str, type[Terrain]] = {
+    k.kind: k for k in (Flat, Rough, Steps, Obstacles, Slope, HeightMap)
+}
 _PLUGINS: list[_plugins.Plugin] | None = None  # entry points, checked
 
 

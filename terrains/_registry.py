@@ -1,19 +1,15 @@
-"""Named presets, TOML files, and batches of terrains."""
+"""Named presets and TOML files."""
 
 from __future__ import annotations
 
 import math
-import os
 import tomllib
-from collections.abc import Callable, Collection, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from pathlib import Path
 
-import mujoco
-import mujoco.batch
-import numpy as np
-
-from ._core import Flat, Obstacles, Rough, Slope, Steps, Terrain, replace
+from ._base import Terrain
+from ._boxes import Flat, Obstacles, Slope, Steps
+from ._heightfields import Rough
 from ._kinds import from_dict
 
 # Paper's grounds (docs/terrains.md gives the reasoning).
@@ -138,101 +134,4 @@ def get(name_or_path: str | Path | Terrain) -> Terrain:
     return preset(s)
 
 
-def make_batch(
-    build_model: Callable[[Terrain], mujoco.MjModel],
-    configs: Sequence[Terrain | str],
-    nthread: int = 0,
-    **batch_kw,
-) -> mujoco.batch.Batch:
-    """One mujoco.batch.Batch, simulation i on terrain configs[i].
-
-    build_model(terrain) -> MjModel builds each scene. Where the models differ
-    only in per-simulation model fields (stiffness, damping, friction, masses),
-    those fields are expanded on the first model; otherwise (other height
-    fields, geometry) each simulation gets its own model via set_models, which
-    needs the same sizes (same kind and grid; all rigid or all compliant).
-    """
-    terrains = [get(c) for c in configs]
-    if not terrains:
-        raise ValueError("configs = [] is out of range: must hold >= 1 terrain")
-    # one build per distinct geometry and contact setting: the seed of an
-    # unseeded kind (flat, steps, slope, ...) changes nothing
-    keys = [repr(t if t.seeded else replace(t, seed=0)) for t in terrains]
-    first: dict[str, Terrain] = {}
-    for k, t in zip(keys, terrains, strict=True):
-        first.setdefault(k, t)
-    workers = min(len(first), nthread or os.cpu_count() or 1)
-    if workers > 1:
-        # MuJoCo's compiler releases the GIL: the builds run side by side
-        with ThreadPoolExecutor(workers) as pool:
-            built = dict(zip(first, pool.map(build_model, first.values()), strict=True))
-    else:
-        built = {k: build_model(t) for k, t in first.items()}
-    models = [built[k] for k in keys]
-    base = models[0]
-    batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
-    diffs = differing_fields(models, within=mujoco.batch.MODEL_FIELDS)
-    if diffs is not None:
-        for name in sorted(diffs):
-            arr = batch.expand(name)
-            for i, m in enumerate(models):
-                arr[i] = getattr(m, name)
-    else:
-        batch.set_models(models)
-    return batch
-
-
-def differing_fields(
-    models: Sequence[mujoco.MjModel], within: Collection[str] | None = None
-) -> set[str] | None:
-    """Model array fields that differ between models; None if sizes differ
-    or the option, statistic or visual structs do (those are not arrays),
-    and with `within` as soon as a field outside it differs."""
-    base = models[0]
-    names = _array_fields(base)
-    out: set[str] = set()
-    for m in models[1:]:
-        if m is base:
-            continue
-        # the structs compare field by field in C++ (no formatting)
-        if m.opt != base.opt or m.stat != base.stat or m.vis != base.vis:
-            return None
-        for n in names:
-            a, b = getattr(base, n), getattr(m, n)
-            if a.shape != b.shape:
-                return None
-            if n in out or a.tobytes() == b.tobytes():  # same bits: equal
-                continue
-            if not np.array_equal(a, b, equal_nan=True):
-                if within is not None and n not in within:
-                    return None
-                out.add(n)
-    return out
-
-
-def _array_fields(model: mujoco.MjModel) -> tuple[str, ...]:
-    """The names of an MjModel's array fields (the same for every model)."""
-    global _ARRAY_FIELDS
-    if _ARRAY_FIELDS is None:
-        _ARRAY_FIELDS = tuple(
-            n
-            for n in dir(model)
-            if not n.startswith("_") and isinstance(getattr(model, n, None), np.ndarray)
-        )
-    return _ARRAY_FIELDS
-
-
-_ARRAY_FIELDS: tuple[str, ...] | None = None
-
-
-__all__ = [
-    "PRESETS",
-    "differing_fields",
-    "get",
-    "from_table",
-    "load_toml",
-    "make_batch",
-    "names",
-    "preset",
-    "replace",
-]
+__all__ = ["PRESETS", "from_table", "get", "load_toml", "names", "preset"]

@@ -98,7 +98,7 @@ def test_no_private_name_imported_across_modules():
             if owner is None or owner == m:
                 continue
             private_module = any(p.startswith("_") for p in owner.split(".")[1:])
-            # a package may use its own private submodules (terrains._core)
+            # a package may use its own private submodules (terrains._base)
             inside = (
                 m.rpartition(".")[0] == owner.rpartition(".")[0]
                 or m == (owner.rpartition(".")[0])

@@ -213,13 +213,13 @@ def test_heightmap_npy_and_png(tmp_path):
 @pytest.mark.parametrize(
     "make,field,allowed",
     [
-        (lambda: T.Flat(stiffness=-1.0), "stiffness", "[10, 1e6]"),
-        (lambda: T.Flat(stiffness=1e5, damping=-3.0), "damping", "[0, 1e4]"),
+        (lambda: T.Flat(stiffness=-1.0), "stiffness", "[10, 1e+06]"),
+        (lambda: T.Flat(stiffness=1e5, damping=-3.0), "damping", "[0, 10000]"),
         (lambda: T.Flat(stiffness=1e5, plate_mass=0.01), "plate_mass", ">="),
         (lambda: T.Flat(friction=(0, 0, 0)), "friction", "sliding"),
-        (lambda: T.Rough(correlation_length=0.0), "correlation_length", "(0,"),
+        (lambda: T.Rough(correlation_length=0.0), "correlation_length", "> 0"),
         (lambda: T.Rough(amplitude=0.01), "amplitude", "height_range / 6"),
-        (lambda: T.Rough(amplitude=-0.001), "amplitude", "[0,"),
+        (lambda: T.Rough(amplitude=-0.001), "amplitude", ">= 0"),
         (lambda: T.Rough(cell_size=0.02), "cell_size", "correlation_length / 4"),
         (lambda: T.Steps(height=0.0), "height", "[-0.1, 0.1]"),
         (lambda: T.Steps(count=50), "start_x", "inside"),
@@ -234,6 +234,20 @@ def test_bad_values_name_field_and_range(make, field, allowed):
     with pytest.raises(ValueError) as e:
         make()
     assert field in str(e.value) and allowed in str(e.value)
+
+
+def test_every_terrain_field_declares_its_limit():
+    import dataclasses
+
+    from khr3hv import fields
+
+    for cls in T.KINDS.values():
+        declared = fields.limits(cls)
+        assert [f.name for f in dataclasses.fields(cls)] == list(declared), cls
+        assert all(lim.help for lim in declared.values()), cls
+    # one message format, naming Class.field
+    with pytest.raises(fields.ConfigError, match=r"^Steps\.count = 0 is out of range"):
+        T.Steps(count=0)
 
 
 def test_toml(tmp_path):
