@@ -20,7 +20,7 @@ import collections
 import dataclasses
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import dm_env
@@ -28,11 +28,23 @@ import mujoco
 import numpy as np
 from dm_env import specs
 
-from khr3hv import config, controllers, episode, robot, scene, terrains
-from khr3hv.config import EpisodeFields
+from khr3hv import config, episode, robot, scene, terrains
+from khr3hv.config import PADS, EpisodeFields
+from khr3hv.fields import Limit, Text, field, out_of_range
 from khr3hv.imu import IMU, period_means
 from khr3hv.mcu import MCU, ADCConfig
+from khr3hv.policies import ControllerPolicy, RandomPolicy, run_episode
 from khr3hv.sensor import DEFAULT_PRESET
+from khr3hv.spaces import (
+    ACTION_SPACES,
+    OBSERVATIONS,
+    PRIMITIVE_COLUMNS,
+    PRIMITIVE_MAX,
+    PRIMITIVE_MIN,
+    PRIMITIVE_NAMES,
+    EnvConfigError,
+    primitive_targets,
+)
 
 # dm_control probes for an OpenGL backend at import; without a display GLFW
 # warns, which is harmless until something renders.
@@ -42,35 +54,9 @@ with warnings.catch_warnings():
     from dm_control.mujoco import wrapper
     from dm_control.rl import control
 
-ACTION_SPACES = ("servo", "primitive")
-OBSERVATIONS = ("foot_adc", "foot_volts", "imu", "joint_pos", "joint_vel", "ctrl")
-
-# Reduced action space: the posture parameters of Table II's leg-motion
-# primitive (controllers._gait): weight-shift roll [rad], each foot's x
-# relative to its hip [m], each foot's lift [m].
-PRIMITIVE_NAMES = ("roll", "x_left", "x_right", "lift_left", "lift_right")
-PRIMITIVE_MIN = np.array([-controllers.ANKLE_ROLL_MAX, -0.05, -0.05, 0.0, 0.0])
-PRIMITIVE_MAX = np.array([controllers.ANKLE_ROLL_MAX, 0.05, 0.05, 0.04, 0.04])
-
-
-_PRIMITIVE_COLS = [controllers.POSTURE_COLUMNS[n] for n in PRIMITIVE_NAMES]
-
-
-def primitive_targets(action: np.ndarray) -> np.ndarray:
-    """Servo targets (17,) [rad] from the 5 posture parameters
-    (PRIMITIVE_NAMES), by the controllers' leg IK at the stable bend."""
-    params = np.zeros((1, controllers.NPARAM))
-    params[0, _PRIMITIVE_COLS] = action
-    return controllers.targets(params, robot.STABLE_BEND)[0]
-
-
-class EnvConfigError(ValueError):
-    """A bad argument to load(): unknown environment, terrain or override,
-    or an override out of its range."""
-
 
 def _bad(name: str, value: Any, allowed: str) -> EnvConfigError:
-    return EnvConfigError(f"{name} = {value!r} is out of range: must be {allowed}")
+    return EnvConfigError(str(out_of_range(name, value, allowed)))
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -89,19 +75,36 @@ class WalkConfig(EpisodeFields):
     terminate_on_fall: end the episode (discount 0) at a fall.
     """
 
+    # a preset name, .toml path or Terrain: the scenario loader checks it
     terrain: Any = "smooth-hard"
-    sensor: str = DEFAULT_PRESET
-    pads: str = "single"
-    adc: ADCConfig = field(default_factory=ADCConfig)
-    action_space: str = "servo"
-    progress_weight: float = 100.0
-    energy_weight: float = 0.1
-    fall_penalty: float = 1.0
-    terminate_on_fall: bool = True
+    sensor: str = field(
+        DEFAULT_PRESET, Text(help="sensor preset name or sensor .toml file")
+    )
+    pads: str = field(
+        "single", Limit(str, choices=PADS, help="one pad per foot or four, summed")
+    )
+    # an ADCConfig or a dict of its fields: the scenario loader checks it
+    adc: ADCConfig = dataclasses.field(default_factory=ADCConfig)
+    action_space: str = field(
+        "servo",
+        Limit(str, choices=ACTION_SPACES, help="17 servo targets or 5 posture params"),
+    )
+    progress_weight: float = field(
+        100.0, Limit(float, 0.0, None, unit="per m", help="reward for torso dx")
+    )
+    energy_weight: float = field(
+        0.1, Limit(float, 0.0, None, unit="per J", help="cost of actuator work")
+    )
+    fall_penalty: float = field(
+        1.0, Limit(float, 0.0, None, help="cost on the tick of a fall")
+    )
+    terminate_on_fall: bool = field(
+        True, Limit(bool, help="a fall ends the episode (discount 0)")
+    )
 
     def __post_init__(self) -> None:
         try:
-            super().__post_init__()
+            super().__post_init__()  # checks every declared field
         except ValueError as e:
             raise EnvConfigError(str(e).removeprefix("WalkConfig.")) from None
         # the scenario's sections, read by the scenario loader
@@ -124,15 +127,6 @@ class WalkConfig(EpisodeFields):
         if not isinstance(self.terrain, terrains.Terrain):
             object.__setattr__(self, "terrain", sc.terrain.ground)
         object.__setattr__(self, "_sensor_params", sc.sensor.params)
-        if self.action_space not in ACTION_SPACES:
-            raise _bad("action_space", self.action_space, f"one of {ACTION_SPACES}")
-        for name in ("progress_weight", "energy_weight", "fall_penalty"):
-            v = getattr(self, name)
-            ok = isinstance(v, int | float) and not isinstance(v, bool)
-            if not (ok and math.isfinite(v) and v >= 0):
-                raise _bad(name, v, "a finite number >= 0")
-        if not isinstance(self.terminate_on_fall, bool):
-            raise _bad("terminate_on_fall", self.terminate_on_fall, "True or False")
 
     @property
     def sensor_params(self):
@@ -483,76 +477,11 @@ def load(name: str = "walk", terrain: Any = "smooth-hard", seed: int = 0, **over
     return make_env(cls(terrain=terrain, **overrides), seed=int(seed))
 
 
-class ControllerPolicy:
-    """A registered controller (default `table2`) as a dm_env policy:
-    policy(timestep) -> action. It sees the ADC volts of the observation and
-    its own clock (ticks since the episode's first step)."""
-
-    def __init__(self, env, controller: str = "table2", config=None, **overrides):
-        self.env = env
-        self.ctl = controllers.make(controller, 1, config, **overrides)
-        self.period = env.control_period
-        self.primitive = env.config.action_space == "primitive"
-        cfg = self.ctl.config
-        if self.primitive and (
-            getattr(cfg, "bend", None) != robot.STABLE_BEND
-            or getattr(cfg, "crouch", 0.0) != 0.0
-        ):
-            raise EnvConfigError(
-                "the primitive action space has bend = robot.STABLE_BEND and no "
-                f"crouch; the controller has bend = {getattr(cfg, 'bend', None)!r}, "
-                f"crouch = {getattr(cfg, 'crouch', 0.0)!r}"
-            )
-        self.k = 0
-
-    def __call__(self, timestep) -> np.ndarray:
-        if timestep.first():
-            self.ctl.reset()
-            self.k = 0
-        obs = timestep.observation
-        v = np.asarray(obs["foot_volts"], float)[None]
-        ctrl = self.ctl.step(v, self.k * self.period, np.asarray(obs["imu"])[None])
-        self.k += 1
-        if self.primitive:
-            return self.ctl.params[0, _PRIMITIVE_COLS].copy()
-        return ctrl[0]
-
-
-class RandomPolicy:
-    """Uniform actions within the action spec, from its own seed."""
-
-    def __init__(self, env, seed: int = 0):
-        self.spec = env.action_spec()
-        self.rng = np.random.default_rng(seed)
-
-    def __call__(self, timestep) -> np.ndarray:
-        return self.rng.uniform(self.spec.minimum, self.spec.maximum)
-
-
-def run_episode(env, policy, seed: int | None = None) -> dict:
-    """One episode: its return, ticks, forward progress [m] and whether the
-    robot fell."""
-    ts = env.reset(seed=seed)
-    x0 = env.torso_pos[0]
-    ret, n = 0.0, 0
-    while not ts.last():
-        ts = env.step(policy(ts))
-        ret += ts.reward
-        n += 1
-    return {
-        "seed": env.episode_seed,
-        "return": ret,
-        "ticks": n,
-        "distance_m": float(env.torso_pos[0] - x0),
-        "fell": env.fell,
-        "diverged": env.diverged,
-    }
-
-
 __all__ = [
     "ACTION_SPACES",
     "ENV_NAMES",
     "OBSERVATIONS",
+    "PRIMITIVE_COLUMNS",
     "PRIMITIVE_MAX",
     "PRIMITIVE_MIN",
     "PRIMITIVE_NAMES",
