@@ -22,18 +22,8 @@ from ._base import (
     register,
     why_not,
 )
-from ._gait import (
-    ANKLE_ROLL_MAX,
-    LEFT,
-    NPARAM,
-    PHASES,
-    POSTURE_COLUMNS,
-    RIGHT,
-    GaitConfig,
-    Sequencer,
-    leg_ik,
-    targets,
-)
+from ._gait import LEFT, PHASES, RIGHT, GaitConfig, Sequencer
+from ._kinematics import ANKLE_ROLL_MAX, NPARAM, POSTURE_COLUMNS, leg_ik, targets
 from .open_loop import OpenLoop, OpenLoopConfig
 from .table2 import Table2, Table2Config
 

@@ -16,10 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from khr3hv import robot
+from khr3hv.fields import Limit, check, field, out_of_range
 from khr3hv.imu import NAXIS
 
 BALANCE_MODES = ("none", "imu")
 _JOINT = {n: i for i, n in enumerate(robot.ACTUATOR_NAMES)}
+
+
+def _gain(hi: float, unit: str, help: str) -> Limit:
+    """A value in [0, hi]."""
+    return Limit(float, 0.0, hi, unit=unit, help=help)
+
+
+def _positive(hi: float, unit: str, help: str) -> Limit:
+    """A value in (0, hi]."""
+    return Limit(float, 0.0, hi, lo_open=True, unit=unit, help=help)
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -32,35 +43,56 @@ class BalanceFields:
     the roll. The roll error is taken from the planned upper-body lean.
     """
 
-    balance: str = "none"
+    balance: str = field(
+        "none",
+        Limit(
+            str, choices=BALANCE_MODES, help='"none": the gait alone; "imu": this layer'
+        ),
+    )
     # [rad/rad] ankle pitch and roll per rad of tilt: a tilt is undone at
     # the ankles, which set the leg's angle to the sole (one rad per rad
     # puts the leg back upright over a sole the bump rocked)
-    ankle_tilt_gain: float = 1.0
+    ankle_tilt_gain: float = field(
+        1.0, _gain(5.0, "rad/rad", "ankle pitch and roll per rad of tilt")
+    )
     # [s] ankle per rad/s of tilt rate: the damping of the ankle strategy;
     # OP3's gyro gains are 0.045-0.10 s on ankle pitch, 0.05-0.11 s on roll
-    ankle_rate_gain: float = 0.08
+    ankle_rate_gain: float = field(
+        0.08, _gain(1.0, "s", "ankle per rad/s of tilt rate")
+    )
     # [rad/rad] and [s] on hip roll: half the ankle's, OP3's ratio
-    hip_tilt_gain: float = 0.5
-    hip_rate_gain: float = 0.04
+    hip_tilt_gain: float = field(0.5, _gain(5.0, "rad/rad", "hip roll per rad of roll"))
+    hip_rate_gain: float = field(
+        0.04, _gain(1.0, "s", "hip roll per rad/s of roll rate")
+    )
     # [1/s] rad of ankle roll per rad s of roll error while the gait waits
     # for its gate (hip roll: half), leaking away over leak_time otherwise:
     # a swing foot propped on a bump holds the body a few degrees off
     # upright, short of the stance threshold; this moves it on until the
     # stance foot reads it (measured: 2.6 deg held for 11 s on
     # non-smooth-soft, seed 14)
-    wait_integral_gain: float = 1.0
-    leak_time: float = 0.3  # [s]
+    wait_integral_gain: float = field(
+        1.0, _gain(10.0, "1/s", "ankle roll per rad s of roll error while waiting")
+    )
+    leak_time: float = field(
+        0.3, _positive(10.0, "s", "the integral leaks away over this otherwise")
+    )
     # [rad] at most this on any joint: a sensor fault or a fall cannot drive
     # the legs to their limits (a quarter of the ankle roll's 0.65 rad range)
-    balance_limit: float = 0.15
+    balance_limit: float = field(
+        0.15, _positive(0.5, "rad", "most correction on any joint")
+    )
     # [s] complementary filter: the gyro below this period, the
     # accelerometer (gravity) above. Longer than a step (0.9 s): at 0.5 s the
     # weight shift's lateral accelerations reached the tilt (errors of 4 deg)
-    tilt_tau: float = 1.0
+    tilt_tau: float = field(
+        1.0, _positive(10.0, "s", "tilt filter: gyro below, accelerometer above")
+    )
     # [s] standing still at the start: the gyro's zero-rate output and the
     # tilt's zero are averaged over it (the settle phase)
-    calib_time: float = 0.2
+    calib_time: float = field(
+        0.2, _positive(5.0, "s", "standing still at the start: the zeros")
+    )
     # The step adapts to the ground the feet meet (a sensed gait only): at
     # each touchdown the swing foot's height against the stance foot's,
     # from the commanded legs at the sensed touch, is compared with the
@@ -72,61 +104,41 @@ class BalanceFields:
     # smooth presets and 2.2-3.4 mm on the non-smooth ones; with the layer,
     # 55 mm steps walk smooth ground at 0.054-0.056 m/s and 30 mm steps
     # fell in 0/20 on non-smooth-hard where 40 mm fell in 1/20.
-    calm_step_length: float = 0.055
-    rough_step_length: float = 0.03
-    calm_roughness: float = 0.002
-    rough_roughness: float = 0.003
-    roughness_decay: float = 0.8
+    calm_step_length: float = field(
+        0.055, _gain(0.06, "m", "step at calm_roughness or less")
+    )
+    rough_step_length: float = field(
+        0.03, _gain(0.06, "m", "step at rough_roughness or more")
+    )
+    # calm_roughness < rough_roughness
+    calm_roughness: float = field(0.002, _gain(0.05, "m", "roughness of calm ground"))
+    rough_roughness: float = field(0.003, _gain(0.05, "m", "roughness of rough ground"))
+    roughness_decay: float = field(
+        0.8,
+        Limit(float, 0.0, 1.0, hi_open=True, help="roughness estimate kept per step"),
+    )
     # [m/s] a sensed gait whose gate is still shut after the wait's
     # unloading shortens the swing leg on at this speed, up to the lift's
     # top (UNLOAD): a swing foot propped on a bump held 3-4 N with the body
     # upright and the stance foot at 0.69-0.72 V for 12-16 s (measured,
     # non-smooth-hard seeds 13 and 39)
-    unload_speed: float = 0.01
+    unload_speed: float = field(
+        0.01, _positive(0.1, "m/s", "swing leg shortening after the wait, gate shut")
+    )
+
+    def __post_init__(self) -> None:
+        self.check_balance()
 
     def check_balance(self) -> None:
-        if self.balance not in BALANCE_MODES:
-            raise ValueError(
-                f"balance = {self.balance!r}: must be one of {BALANCE_MODES}"
+        """Check every declared field (a gait config's too) and the
+        roughness pair."""
+        check(self)
+        if not self.calm_roughness < self.rough_roughness:
+            raise out_of_range(
+                "calm_roughness",
+                self.calm_roughness,
+                f"< rough_roughness = {self.rough_roughness!r}",
             )
-        if not 0 < self.tilt_tau <= 10:
-            raise ValueError(f"tilt_tau = {self.tilt_tau!r}: must be in (0, 10] s")
-        if not 0 < self.calib_time <= 5:
-            raise ValueError(f"calib_time = {self.calib_time!r}: must be in (0, 5] s")
-        if not 0 < self.balance_limit <= 0.5:
-            raise ValueError(
-                f"balance_limit = {self.balance_limit!r}: must be in (0, 0.5] rad"
-            )
-        if not 0 < self.leak_time <= 10:
-            raise ValueError(f"leak_time = {self.leak_time!r}: must be in (0, 10] s")
-        if not self.wait_integral_gain <= 10:
-            raise ValueError(
-                f"wait_integral_gain = {self.wait_integral_gain!r}: must be in "
-                "[0, 10] 1/s"
-            )
-        for f in ("ankle_tilt_gain", "hip_tilt_gain"):
-            if not getattr(self, f) <= 5:
-                raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 5]")
-        for f in ("calm_step_length", "rough_step_length"):
-            if not getattr(self, f) <= 0.06:
-                raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 0.06] m")
-        if not 0 <= self.calm_roughness < self.rough_roughness <= 0.05:
-            raise ValueError(
-                f"calm_roughness = {self.calm_roughness!r}, rough_roughness = "
-                f"{self.rough_roughness!r}: must satisfy 0 <= calm_roughness < "
-                "rough_roughness <= 0.05 m"
-            )
-        if not 0 <= self.roughness_decay < 1:
-            raise ValueError(
-                f"roughness_decay = {self.roughness_decay!r}: must be in [0, 1)"
-            )
-        if not 0 < self.unload_speed <= 0.1:
-            raise ValueError(
-                f"unload_speed = {self.unload_speed!r}: must be in (0, 0.1] m/s"
-            )
-        for f in ("ankle_rate_gain", "hip_rate_gain"):
-            if not getattr(self, f) <= 1:
-                raise ValueError(f"{f} = {getattr(self, f)!r}: must be in [0, 1] s")
 
 
 def accel_tilt(accel: np.ndarray) -> np.ndarray:

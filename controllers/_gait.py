@@ -7,7 +7,8 @@ moves the body over the left foot), the upper body's lean over the stance
 hip (both hip rolls +l; the swing leg is lengthened by what the lean raises
 its hip), each foot's x relative to its hip [m], each foot's lift [m] and
 the crouch fraction. Every phase blends them from their start to their end
-values with a cosine profile; sagittal leg IK turns them into targets.
+values with a cosine profile; sagittal leg IK (controllers._kinematics)
+turns them into targets.
 """
 
 from __future__ import annotations
@@ -18,12 +19,24 @@ import functools
 import math
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
-from khr3hv import robot
+from khr3hv.fields import Limit, field, limits, number, out_of_range
 
 from ._balance import Balance, BalanceFields
+from ._kinematics import (
+    ANKLE_ROLL_MAX,
+    CROUCH,
+    LEAN,
+    LEAN_MAX,
+    NPARAM,
+    ROLL,
+    XL,
+    XR,
+    com_range,
+    lean_for,
+    targets,
+)
 
 # Phase codes (also logged as the controller's state).
 SETTLE, SHIFT, WAIT, LIFT, SWING, DOWN, CENTER, DONE, PROBE, HOLD, UNLOAD = range(11)
@@ -54,24 +67,8 @@ def phase_table(*codes: int) -> np.ndarray:
 IS_WAITING = phase_table(*WAITING)
 _IN_AIR = phase_table(SWING, DOWN, PROBE)
 _LINEAR = phase_table(PROBE, UNLOAD)  # blended at constant speed
-ROLL, LEAN, XL, XR, HL, HR, CROUCH = range(7)
-NPARAM = 7
-POSTURE_COLUMNS = {
-    "roll": ROLL,
-    "lean": LEAN,
-    "x_left": XL,
-    "x_right": XR,
-    "lift_left": HL,
-    "lift_right": HR,
-    "crouch": CROUCH,
-}
 LEFT, RIGHT = 0, 1
 
-THIGH = 0.065  # [m] hip pitch to knee (model README)
-SHANK = 0.065  # [m] knee to ankle pitch
-HIP_ROLL_Y = 0.017  # [m] hip roll axis from the mid-plane (model)
-ANKLE_ROLL_MAX = 0.166  # [rad] left ankle roll upper limit (mirrored right)
-LEAN_MAX = 0.24  # [rad] the left hip roll's lower limit is -0.2409
 MAX_RETRIES = 2  # a foot lost over a dip steps again, half as far, this often
 # a swing foot touching within this fraction of the swing, the body upright
 # (both tilt estimates under SCUFF_TILT), is lifted again one lift_height
@@ -80,7 +77,16 @@ MAX_RETRIES = 2  # a foot lost over a dip steps again, half as far, this often
 SCUFF_FRACTION = 0.3
 MAX_SCUFFS = 1
 SCUFF_TILT = 0.02  # [rad]
-_JOINT = {n: i for i, n in enumerate(robot.ACTUATOR_NAMES)}
+
+
+def _m(hi: float, help: str) -> Limit:
+    """A length in [0, hi] m."""
+    return Limit(float, 0.0, hi, unit="m", help=help)
+
+
+def _s(help: str, positive: bool = False) -> Limit:
+    """A duration >= 0 s (positive: > 0 s)."""
+    return Limit(float, 0.0, None, lo_open=positive, unit="s", help=help)
 
 
 @dataclass(kw_only=True, frozen=True)
@@ -97,64 +103,84 @@ class GaitConfig(BalanceFields):
     outboard of it); none where the weight shift alone puts it there.
     """
 
-    n_steps: int = 40  # N foot-steps before the closing step
-    step_length: float = 0.04  # [m] swing foot lands this far ahead of the stance foot
-    lift_height: float = 0.02  # [m] foot lift above the unloaded height
-    shift_roll: float = ANKLE_ROLL_MAX  # [rad] weight-shift angle, double support
-    com_target: float = 0.012  # [m] CoM outboard of the stance ankle roll axis
-    unload: float = 0.004  # [m] swing leg shortening during the shift
+    n_steps: int = field(
+        40, Limit(int, 0, None, help="foot-steps before the closing step")
+    )
+    step_length: float = field(
+        0.04, _m(0.06, "swing foot lands this far ahead of the stance foot")
+    )
+    # lift_height + unload + wait_unload: at most 0.06 m
+    lift_height: float = field(0.02, _m(0.06, "foot lift above the unloaded height"))
+    shift_roll: float = field(
+        ANKLE_ROLL_MAX,
+        Limit(
+            float,
+            0.0,
+            ANKLE_ROLL_MAX,
+            lo_open=True,
+            unit="rad",
+            help="weight-shift angle in double support (ankle roll range)",
+        ),
+    )
+    com_target: float = field(
+        0.012,
+        Limit(float, unit="m", help="CoM outboard of the stance ankle roll axis"),
+    )
+    unload: float = field(0.004, _m(0.06, "swing leg shortening during the shift"))
     # while the gate is shut the swing leg shortens on, at most this much
     # more over wait_unload_time, and then holds: the weight moves on until
     # the stance foot reads V_REF even where the ground holds the other foot up
-    wait_unload: float = 0.01  # [m]
-    wait_unload_time: float = 0.5  # [s]
-    settle_time: float = 0.3  # [s] from the stable pose to the walking bend
-    shift_time: float = 0.6  # [s] weight shift (and body forward) in double support
-    lift_time: float = 0.12  # [s]
-    swing_time: float = 0.2  # [s]
-    down_time: float = 0.15  # [s]
-    center_time: float = 0.6  # [s] back to the stable position at the end
-    bend: float = 0.4  # [rad] knee half-bend while walking
-    crouch: float = 0.0  # [m] hip lowered during settle, kept while walking
-    land_height: float = 0.003  # [m] down target above the stance foot's level
+    wait_unload: float = field(0.01, _m(0.06, "more shortening while the gate is shut"))
+    wait_unload_time: float = field(
+        0.5, _s("over which wait_unload goes on", positive=True)
+    )
+    settle_time: float = field(0.3, _s("from the stable pose to the walking bend"))
+    shift_time: float = field(
+        0.6, _s("weight shift (and body forward) in double support", positive=True)
+    )
+    lift_time: float = field(0.12, _s("lift", positive=True))
+    swing_time: float = field(0.2, _s("swing", positive=True))
+    down_time: float = field(0.15, _s("down", positive=True))
+    center_time: float = field(0.6, _s("back to the stable position at the end"))
+    bend: float = field(
+        0.4, Limit(float, 0.1, 0.8, unit="rad", help="knee half-bend while walking")
+    )
+    crouch: float = field(
+        0.0, _m(0.03, "hip lowered during settle, kept while walking")
+    )
+    # at most unload + lift_height
+    land_height: float = field(
+        0.003, _m(0.06, "down target above the stance foot's level")
+    )
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.n_steps, int) and self.n_steps >= 0):
-            raise ValueError(f"n_steps = {self.n_steps!r}: must be an integer >= 0")
+        super().__post_init__()  # every declared field, the balance layer's too
+        declared = limits(self)
         for f in dataclasses.fields(self):
+            # a plugin's field without a Limit: a finite number >= 0, as before
             v = getattr(self, f.name)
-            if f.name in ("n_steps", "com_target", "balance"):
-                continue
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"{f.name} = {v!r}: must be a finite number >= 0")
-        self.check_balance()
-        timed = ("lift_time", "swing_time", "down_time", "shift_time")
-        for f in (*timed, "wait_unload_time"):
-            if getattr(self, f) <= 0:
-                raise ValueError(f"{f} = {getattr(self, f)!r}: must be > 0")
-        if not 0 < self.shift_roll <= ANKLE_ROLL_MAX:
-            raise ValueError(
-                f"shift_roll = {self.shift_roll!r}: must be in (0, {ANKLE_ROLL_MAX}]"
-                " rad (ankle roll range)"
+            if f.name not in declared and not (
+                number(v) and math.isfinite(v) and v >= 0
+            ):
+                raise out_of_range(f.name, v, "a finite number >= 0")
+        top = self.unload + self.lift_height
+        if self.land_height > top:
+            raise out_of_range(
+                "land_height", self.land_height, f"<= unload + lift_height = {top:g} m"
             )
-        if not 0.1 <= self.bend <= 0.8:
-            raise ValueError(f"bend = {self.bend!r}: must be in [0.1, 0.8] rad")
-        if self.step_length > 0.06:
-            raise ValueError(
-                f"step_length = {self.step_length!r}: must be in [0, 0.06] m"
-            )
-        if self.crouch > 0.03:
-            raise ValueError(f"crouch = {self.crouch!r}: must be in [0, 0.03] m")
-        if self.land_height > self.unload + self.lift_height:
-            raise ValueError("land_height must be <= unload + lift_height")
         if self.lift_height + self.unload + self.wait_unload > 0.06:
-            raise ValueError("lift_height + unload + wait_unload must be <= 0.06 m")
+            raise out_of_range(
+                "lift_height",
+                self.lift_height,
+                "such that lift_height + unload + wait_unload <= 0.06 m",
+            )
         hi = com_range(self.shift_roll, self.bend, self.lift_height)[1]
-        if not (isinstance(self.com_target, int | float) and self.com_target <= hi):
-            raise ValueError(
-                f"com_target = {self.com_target!r}: must be <= {hi:.4f} m (the most"
-                f" a lean of {LEAN_MAX} rad gives at this shift_roll, bend and"
-                " lift_height)"
+        if self.com_target > hi:
+            raise out_of_range(
+                "com_target",
+                self.com_target,
+                f"<= {hi:.4f} m (the most a lean of {LEAN_MAX} rad gives at this "
+                "shift_roll, bend and lift_height)",
             )
 
     def replace(self, **changes):
@@ -164,112 +190,6 @@ class GaitConfig(BalanceFields):
     def lean(self) -> float:
         """[rad] the upper-body lean that meets com_target (from the model)."""
         return lean_for(self.com_target, self.shift_roll, self.bend, self.lift_height)
-
-
-def leg_ik(x: np.ndarray, h: np.ndarray, bend: float):
-    """Hip pitch, knee, ankle pitch [rad] that put a flat foot x [m] ahead of
-    and h [m] above its stable-pose position relative to the hip."""
-    z0 = (THIGH + SHANK) * np.cos(bend)
-    z = z0 - h  # hip-to-ankle drop, > 0
-    d = np.minimum(np.hypot(x, z), 0.995 * (THIGH + SHANK))
-    knee = 2 * np.arccos(d / (THIGH + SHANK))  # equal thigh and shank
-    hip = np.arctan2(-x, z) - knee / 2
-    return hip, knee, -(hip + knee)
-
-
-def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
-    """Servo targets (nsim, nu) in actuator order from posture params; the
-    CROUCH column (0..1) blends the knee half-bend from the stable pose's to
-    `bend` [rad] and lowers the hip by that fraction of `crouch` [m]."""
-    out = np.zeros((params.shape[0], len(robot.ACTUATOR_NAMES)))
-    bend = robot.STABLE_BEND + (bend - robot.STABLE_BEND) * params[:, CROUCH]
-    roll, lean = params[:, ROLL], params[:, LEAN]
-    hip_roll = lean - roll
-    for xi, hi, (pitch, knee_j, ankle_j, roll_j, ankle_roll_j) in _LEGS:
-        h = foot_height(params, hi) + crouch * params[:, CROUCH]
-        out[:, pitch], out[:, knee_j], out[:, ankle_j] = leg_ik(params[:, xi], h, bend)
-        out[:, roll_j] = hip_roll
-        out[:, ankle_roll_j] = roll
-    return out
-
-
-# per leg: its posture columns and its joints' actuator indices
-_LEGS = tuple(
-    (
-        xi,
-        hi,
-        tuple(
-            _JOINT[f"{side}_{j}"]
-            for j in ("hip_pitch", "knee", "ankle_pitch", "hip_roll", "ankle_roll")
-        ),
-    )
-    for side, xi, hi in (("left", XL, HL), ("right", XR, HR))
-)
-
-
-def foot_height(params: np.ndarray, col: int) -> np.ndarray:
-    """A foot's lift [m] below its own hip: column `col` (HL or HR) less what
-    the lean raises that hip (the lean turns the pelvis about the stance
-    hip; lean > 0 is over the left foot and raises the right hip)."""
-    raised = np.sign(params[:, LEAN]) == (1.0 if col == HR else -1.0)
-    up = 2 * HIP_ROLL_Y * np.sin(np.abs(params[:, LEAN]))
-    return params[:, col] - np.where(raised, up, 0.0)
-
-
-@functools.cache
-def _com_model():
-    from khr3hv import scene  # the scene builder imports no controller
-
-    m = scene.build_model()
-    return m, mujoco.MjData(m)
-
-
-def com_in_sole(params: np.ndarray, bend: float, side: str = "left") -> np.ndarray:
-    """The robot's centre of mass [m] in `side`'s sole frame (origin on the
-    ankle roll axis, x forward, y to the left) for one posture (NPARAM,),
-    from the model's kinematics: where the weight is if that sole is flat."""
-    m, d = _com_model()
-    d.qpos[:] = m.key("stable").qpos
-    q = targets(np.asarray(params, float)[None], bend)[0]
-    for i, n in enumerate(robot.ACTUATOR_NAMES):
-        d.qpos[m.joint(n).qposadr[0]] = q[i]
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    sole = m.body(robot.SOLE_BODIES[side]).id
-    rot = d.xmat[sole].reshape(3, 3)
-    return rot.T @ (d.subtree_com[m.body(robot.TORSO_BODY).id] - d.xpos[sole])
-
-
-def _single_support(lean: float, shift_roll: float, bend: float, lift: float):
-    p = np.zeros(NPARAM)
-    p[ROLL], p[LEAN], p[HR], p[CROUCH] = shift_roll, lean, lift, 1.0
-    return com_in_sole(p, bend, "left")[1]
-
-
-@functools.cache
-def com_range(shift_roll: float, bend: float, lift: float) -> tuple[float, float]:
-    """Lateral CoM [m] from the stance ankle roll axis over lean 0..LEAN_MAX
-    with the other foot `lift` up."""
-    return (
-        _single_support(0.0, shift_roll, bend, lift),
-        _single_support(LEAN_MAX, shift_roll, bend, lift),
-    )
-
-
-@functools.cache
-def lean_for(com: float, shift_roll: float, bend: float, lift: float) -> float:
-    """The least lean [rad] in [0, LEAN_MAX] that puts the CoM `com` [m]
-    outboard of the stance ankle roll axis (bisection on the model's CoM)."""
-    if _single_support(0.0, shift_roll, bend, lift) >= com:
-        return 0.0
-    lo, hi = 0.0, LEAN_MAX
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if _single_support(mid, shift_roll, bend, lift) < com:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
 
 
 class Sequencer(abc.ABC):

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from khr3hv.fields import Limit, field
+
 from ._base import register
 from ._gait import GaitConfig, Sequencer
 
@@ -19,7 +21,9 @@ class OpenLoopConfig(GaitConfig):
     transit delay is measured against table2's default V_REF
     (khr3hv.episode.metric_v_ref)."""
 
-    dwell_time: float = 0.1
+    dwell_time: float = field(
+        0.1, Limit(float, 0.0, None, unit="s", help="wait after the shift, then lift")
+    )
 
 
 @register("open-loop", OpenLoopConfig)

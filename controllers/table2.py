@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from khr3hv.fields import Limit, field
+
 from ._base import register
 from ._gait import LEFT, SHIFT, WAITING, GaitConfig, Sequencer, phase_table
 
@@ -31,41 +33,57 @@ class Table2Config(GaitConfig):
     single-support one (~0.84 V, 13.4 N): 0.75 V is 11.3 N, 84 % of the
     weight on the stance foot."""
 
-    v_ref: float = 0.75
+    v_ref: float = field(
+        0.75,
+        Limit(
+            float,
+            0.0,
+            5.0,
+            lo_open=True,
+            hi_open=True,
+            unit="V",
+            help="stance foot reading that opens the gate",
+        ),
+    )
     # the gate is read from this fraction of shift_time on (1: only after
     # the shift); an open gate lifts the leg while the shift finishes, so a
     # ground that takes the weight quickly walks faster
-    gate_from: float = 0.7
+    gate_from: float = field(
+        0.7,
+        Limit(
+            float, 0.0, 1.0, help="fraction of the shift from which the gate is read"
+        ),
+    )
     # consecutive samples above v_ref that open the gate: a landing or
     # contact spike of a few ms must not lift the leg
-    gate_samples: int = 3
+    gate_samples: int = field(
+        3, Limit(int, 1, 100, help="consecutive samples above v_ref that open the gate")
+    )
     # touchdown: the swing foot's sample this far above its unloaded level
-    touch_margin: float = 0.03  # [V]
-    probe_depth: float = 0.01  # [m] lowest probe target below the stance foot
-    probe_speed: float = 0.03  # [m/s]
-
-    def __post_init__(self) -> None:
-        # first: the generic check below would call it a number >= 0
-        v = self.v_ref
-        if isinstance(v, bool) or not (isinstance(v, int | float) and 0 < v < 5):
-            raise ValueError(f"v_ref = {v!r}: must be in (0, 5) V")
-        super().__post_init__()
-        if not (isinstance(self.gate_samples, int) and 1 <= self.gate_samples <= 100):
-            raise ValueError(
-                f"gate_samples = {self.gate_samples!r}: must be an integer in [1, 100]"
-            )
-        if not 0 <= self.gate_from <= 1:
-            raise ValueError(f"gate_from = {self.gate_from!r}: must be in [0, 1]")
-        if not 0 < self.touch_margin < 1:
-            raise ValueError(
-                f"touch_margin = {self.touch_margin!r}: must be in (0, 1) V"
-            )
-        if self.probe_depth > 0.03:
-            raise ValueError(
-                f"probe_depth = {self.probe_depth!r}: must be in [0, 0.03] m"
-            )
-        if self.probe_speed <= 0:
-            raise ValueError(f"probe_speed = {self.probe_speed!r}: must be > 0")
+    touch_margin: float = field(
+        0.03,
+        Limit(
+            float,
+            0.0,
+            1.0,
+            lo_open=True,
+            hi_open=True,
+            unit="V",
+            help="swing foot above its unloaded level: touchdown",
+        ),
+    )
+    probe_depth: float = field(
+        0.01,
+        Limit(
+            float, 0.0, 0.03, unit="m", help="lowest probe target below the stance foot"
+        ),
+    )
+    probe_speed: float = field(
+        0.03,
+        Limit(
+            float, 0.0, None, lo_open=True, unit="m/s", help="probe's lowering speed"
+        ),
+    )
 
 
 @register("table2", Table2Config)

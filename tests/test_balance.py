@@ -117,9 +117,11 @@ def test_tilt_filter_is_silent_until_calibrated_and_checks_shape():
 
 
 def test_balance_config_checks():
-    with pytest.raises(ValueError, match="balance = 'gyro': must be one of"):
+    with pytest.raises(
+        ValueError, match=r"^balance = 'gyro' is out of range: must be one of"
+    ):
         controllers.make("table2", 1, balance="gyro")
-    with pytest.raises(ValueError, match="balance_limit"):
+    with pytest.raises(ValueError, match=r"balance_limit = 2.0 .* in \(0, 0.5\] rad"):
         controllers.make("open-loop", 1, balance="imu", balance_limit=2.0)
     ctl = controllers.make("table2", 1, balance="imu")
     ctl.reset()

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 from khr3hv.controllers import _gait as g
+from khr3hv.controllers import _kinematics as kin
 
 from khr3hv import controllers, robot
 from khr3hv.mcu import MCU, ADCConfig
@@ -35,7 +36,7 @@ def loaded_stance(t, ctl, ground=0.0):
     single = (ctl.phase == g.WAIT) | np.isin(ctl.phase, AIR)
     v[rows[single], ctl.stance[single]] = HIGH
     swing = 1 - ctl.stance
-    h = ctl.params[rows, np.where(swing == g.LEFT, g.HL, g.HR)]
+    h = ctl.params[rows, np.where(swing == g.LEFT, kin.HL, kin.HR)]
     up = np.isin(ctl.phase, AIR) & (h > ground + 1e-9)
     v[rows[up], swing[up]] = OFF
     return v
@@ -80,9 +81,9 @@ def test_ik_round_trip():
     h = np.array([0.0, 0.02, 0.01])
     hip, knee, ankle = controllers.leg_ik(x, h, robot.STABLE_BEND)
     # forward kinematics of the sagittal chain
-    xa = -g.THIGH * np.sin(hip) - g.SHANK * np.sin(hip + knee)
-    za = g.THIGH * np.cos(hip) + g.SHANK * np.cos(hip + knee)
-    z0 = (g.THIGH + g.SHANK) * np.cos(robot.STABLE_BEND)
+    xa = -kin.THIGH * np.sin(hip) - kin.SHANK * np.sin(hip + knee)
+    za = kin.THIGH * np.cos(hip) + kin.SHANK * np.cos(hip + knee)
+    z0 = (kin.THIGH + kin.SHANK) * np.cos(robot.STABLE_BEND)
     np.testing.assert_allclose(xa, x, atol=1e-12)
     np.testing.assert_allclose(z0 - za, h, atol=1e-12)
     np.testing.assert_allclose(hip + knee + ankle, 0, atol=1e-12)  # flat foot
@@ -117,8 +118,8 @@ def test_table2_decision_rule():
     for _ in range(20):
         t += DT
         c.step(v, t)
-    assert c.params[0, g.HR] > c.params[0, g.HL] + 0.01
-    assert c.params[1, g.HR] < 0.01  # still waiting
+    assert c.params[0, kin.HR] > c.params[0, kin.HL] + 0.01
+    assert c.params[1, kin.HR] < 0.01  # still waiting
 
 
 def test_n_steps_then_return_to_stable():
@@ -208,9 +209,9 @@ def test_gate_read_during_the_shift():
     # the leg is up (lift, swing)
     phase, params = at_end
     assert phase[0] in (g.LIFT, g.SWING)
-    assert params[0, g.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
-    assert params[0, g.HR] > cfg.unload + 0.5 * cfg.lift_height
-    assert params[1, g.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
+    assert params[0, kin.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
+    assert params[0, kin.HR] > cfg.unload + 0.5 * cfg.lift_height
+    assert params[1, kin.ROLL] == pytest.approx(cfg.shift_roll, abs=1e-12)
     with pytest.raises(ValueError, match="gate_from"):
         controllers.Table2Config(gate_from=1.5)
 
@@ -288,9 +289,9 @@ def test_land_height_and_crouch():
     while c.phase[0] != g.SHIFT:
         c.step(np.full((1, 2), 0.6), t)
         t += DT
-    assert c.params[0, g.CROUCH] == pytest.approx(1.0, abs=0.01)
-    _, knee, _ = g.leg_ik(np.zeros(1), np.array([0.005]), c.config.bend)
-    assert c.ctrl[0, g._JOINT["left_knee"]] == pytest.approx(knee[0], abs=0.02)
+    assert c.params[0, kin.CROUCH] == pytest.approx(1.0, abs=0.01)
+    _, knee, _ = kin.leg_ik(np.zeros(1), np.array([0.005]), c.config.bend)
+    assert c.ctrl[0, kin._JOINT["left_knee"]] == pytest.approx(knee[0], abs=0.02)
     assert knee[0] > 2 * c.config.bend
     while c.phase[0] != g.DOWN:
         c.step(np.array([[4.0, 0.0]]), t)
@@ -298,7 +299,7 @@ def test_land_height_and_crouch():
     for _ in range(round(c.config.down_time / DT) - 1):
         c.step(np.array([[4.0, 0.0]]), t)
         t += DT
-    assert c.params[0, g.HR] == pytest.approx(0.002, abs=5e-4)
+    assert c.params[0, kin.HR] == pytest.approx(0.002, abs=5e-4)
     with pytest.raises(ValueError, match="crouch"):
         controllers.Table2Config(crouch=0.05)
     with pytest.raises(ValueError, match="land_height"):
@@ -321,7 +322,7 @@ def test_touchdown_stops_at_contact_and_holds_without():
         c.step(v, t)
         for i in range(2):
             if touch[i] is None and c.steps[i] == 1:
-                touch[i] = (t, c.p0[i, g.HR])
+                touch[i] = (t, c.p0[i, kin.HR])
         shifted_blind |= c.phase[1] == g.SHIFT and c.steps[1] > 0
         t += DT
     # sim 0 touched 8 mm up, early in DOWN, and walked on
@@ -329,7 +330,7 @@ def test_touchdown_stops_at_contact_and_holds_without():
     assert touch[0][1] == pytest.approx(0.008, abs=2e-3)
     # sim 1 probed and holds its stance at the probe's bottom
     assert touch[1] is None and not shifted_blind and c.phase[1] == g.HOLD
-    assert c.params[1, g.HR] == pytest.approx(-c.config.probe_depth, abs=1e-3)
+    assert c.params[1, kin.HR] == pytest.approx(-c.config.probe_depth, abs=1e-3)
     held = c.ctrl[1].copy()
     c.step(np.array([[LOW, LOW], [0.9, 0.9]]), t)
     np.testing.assert_allclose(c.ctrl[1], held)
@@ -349,7 +350,7 @@ def test_with_the_balance_layer_a_lost_foot_steps_again_shorter():
             v[0, 1] = OFF  # the right foot never touches
         c.step(v, t, imu)
         if c.phase[0] == g.SWING and prev != g.SWING:
-            reach.append(c.p1[0, g.XR])
+            reach.append(c.p1[0, kin.XR])
         lifts += c.phase[0] == g.LIFT and prev == g.PROBE
         prev = c.phase[0]
         t += DT
@@ -422,13 +423,13 @@ def test_gate_shut_shortens_the_swing_leg_then_holds():
     c = controllers.make("table2", 1)
     cfg = c.config
     t = wait_all(c)
-    h0 = c.params[0, g.HR]
+    h0 = c.params[0, kin.HR]
     for _ in range(round(2 * cfg.wait_unload_time / DT)):
         c.step(np.full((1, 2), LOW), t)
         t += DT
     assert c.phase[0] == g.WAIT
-    assert c.params[0, g.HR] - h0 == pytest.approx(cfg.wait_unload, abs=1e-5)
-    assert cfg.unload + cfg.wait_unload == pytest.approx(c.params[0, g.HR])
+    assert c.params[0, kin.HR] - h0 == pytest.approx(cfg.wait_unload, abs=1e-5)
+    assert cfg.unload + cfg.wait_unload == pytest.approx(c.params[0, kin.HR])
 
 
 def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
@@ -448,7 +449,7 @@ def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
     hs, phases = [], []
     for _ in range(round((cfg.wait_unload_time + 3.0) / DT)):
         c.step(np.full((2, 2), LOW), t, imu)
-        hs.append(c.params[0, g.HR])
+        hs.append(c.params[0, kin.HR])
         phases.append(c.phase[0])
         t += DT
     phases, hs = np.array(phases), np.array(hs)
@@ -467,7 +468,7 @@ def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
     peak = 0.0
     for _ in range(round((cfg.lift_time + cfg.swing_time) / DT)):
         c.step(v, t, imu)
-        peak = max(peak, c.params[0, g.HR])
+        peak = max(peak, c.params[0, kin.HR])
         t += DT
     assert c.phase[0] in (g.SWING, g.DOWN) and c.phase[1] == g.UNLOAD
     assert peak == pytest.approx(top, abs=1e-9)
@@ -488,18 +489,23 @@ def test_lean_meets_the_com_target():
     roll axis, for either stance foot; a target out of reach is refused."""
     for com in (0.009, 0.012):
         cfg = controllers.Table2Config(com_target=com)
-        p = np.zeros(g.NPARAM)
-        p[g.ROLL], p[g.LEAN], p[g.HR], p[g.CROUCH] = (
+        p = np.zeros(kin.NPARAM)
+        p[kin.ROLL], p[kin.LEAN], p[kin.HR], p[kin.CROUCH] = (
             cfg.shift_roll,
             cfg.lean,
             cfg.lift_height,
             1.0,
         )
-        assert g.com_in_sole(p, cfg.bend, "left")[1] == pytest.approx(com, abs=1e-5)
+        assert kin.com_in_sole(p, cfg.bend, "left")[1] == pytest.approx(com, abs=1e-5)
         q = p.copy()
-        q[g.ROLL], q[g.LEAN], q[g.HR], q[g.HL] = -p[g.ROLL], -p[g.LEAN], 0, p[g.HR]
-        assert -g.com_in_sole(q, cfg.bend, "right")[1] == pytest.approx(com, abs=1e-4)
-    lo, hi = g.com_range(cfg.shift_roll, cfg.bend, cfg.lift_height)
+        q[kin.ROLL], q[kin.LEAN], q[kin.HR], q[kin.HL] = (
+            -p[kin.ROLL],
+            -p[kin.LEAN],
+            0,
+            p[kin.HR],
+        )
+        assert -kin.com_in_sole(q, cfg.bend, "right")[1] == pytest.approx(com, abs=1e-4)
+    lo, hi = kin.com_range(cfg.shift_roll, cfg.bend, cfg.lift_height)
     assert lo < 0.012 < hi
     assert controllers.Table2Config(com_target=lo - 1e-3).lean == 0.0
     with pytest.raises(ValueError, match="com_target"):
@@ -512,12 +518,12 @@ def test_lean_keeps_the_swing_foot_height():
     lift put it (model kinematics, foot flat)."""
     import mujoco
 
-    m, d = g._com_model()
+    m, d = kin._com_model()
 
     def swing_sole_z(lean):
-        p = np.zeros(g.NPARAM)
-        p[g.ROLL], p[g.LEAN], p[g.HR], p[g.CROUCH] = 0.1, lean, 0.01, 1.0
-        q = g.targets(p[None], 0.4)[0]
+        p = np.zeros(kin.NPARAM)
+        p[kin.ROLL], p[kin.LEAN], p[kin.HR], p[kin.CROUCH] = 0.1, lean, 0.01, 1.0
+        q = kin.targets(p[None], 0.4)[0]
         d.qpos[:] = m.key("stable").qpos
         for i, n in enumerate(robot.ACTUATOR_NAMES):
             d.qpos[m.joint(n).qposadr[0]] = q[i]
@@ -537,7 +543,7 @@ def test_touch_while_swinging_lands_the_foot_where_it_is():
     t, caught_at = 0.0, None
     while t < 5 and caught_at is None:
         v = loaded_stance(t, c)
-        mid = c.phase[0] == g.SWING and c.params[0, g.XR] > 0.4 * c.config.step_length
+        mid = c.phase[0] == g.SWING and c.params[0, kin.XR] > 0.4 * c.config.step_length
         if mid:
             v[0, 1] = LOW  # the right foot meets the ground half-way
         phase = c.phase[0]
@@ -548,10 +554,10 @@ def test_touch_while_swinging_lands_the_foot_where_it_is():
     assert caught_at is not None and c.steps[0] == 1
     # the shift keeps that foot planted where it touched: relative to the
     # new stance foot (right) the left foot ends behind by the caught x
-    x_caught = c.p0[0, g.XR]
+    x_caught = c.p0[0, kin.XR]
     assert 0.4 * c.config.step_length < x_caught < c.config.step_length
-    assert c.p1[0, g.XR] == 0.0
-    assert c.p1[0, g.XL] == pytest.approx(-x_caught, abs=1e-9)
+    assert c.p1[0, kin.XR] == 0.0
+    assert c.p1[0, kin.XL] == pytest.approx(-x_caught, abs=1e-9)
 
 
 def test_a_sensed_sequencer_must_define_touched():
