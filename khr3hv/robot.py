@@ -1,16 +1,20 @@
 """KHR-3HV constants: names, keyframes, servo data and ICS position counts.
 
 Everything here mirrors assets/mjcf/khr3hv/khr3hv.xml (tests keep the two in
-step); the sources of the numbers are in that folder's README.md.
+step; the servo gains and armature are read from it); the sources of the
+numbers are in that folder's README.md.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
+
+from khr3hv.paths import ROBOT_DIR
 
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "elbow")
@@ -138,10 +142,22 @@ STALL_TORQUE = 1.373  # [N m] (14.0 kgf cm): the actuator's force limit
 MAX_SPEED = math.radians(60) / 0.14  # [rad/s] 0.14 s / 60 deg = 7.48
 # Back-EMF as joint damping: a saturated servo reaches exactly MAX_SPEED.
 BACK_EMF_DAMPING = round(STALL_TORQUE / MAX_SPEED, 5)  # [N m s/rad]
-ARMATURE = 0.005  # [kg m^2] reflected rotor inertia (inferred)
-FRICTIONLOSS = 0.02  # [N m] gear friction (inferred)
-KP = 20.0  # [N m/rad] position gain (inferred)
-KV = 0.2  # [N m s/rad] servo derivative gain, inside the torque clamp (inferred)
+
+
+def _servo_defaults() -> tuple[dict[str, str], dict[str, str]]:
+    """The <joint> and <position> defaults of khr3hv.xml's servo class."""
+    root = ElementTree.parse(ROBOT_DIR / "khr3hv.xml").getroot()
+    servo = root.find("default/default[@class='khr3hv']")
+    return servo.find("joint").attrib, servo.find("position").attrib
+
+
+# inferred, not in the datasheet: the model defines them, read once here
+_JOINT_DEFAULT, _POSITION_DEFAULT = _servo_defaults()
+ARMATURE = float(_JOINT_DEFAULT["armature"])  # [kg m^2] reflected rotor inertia
+FRICTIONLOSS = float(_JOINT_DEFAULT["frictionloss"])  # [N m] gear friction
+KP = float(_POSITION_DEFAULT["kp"])  # [N m/rad] position gain
+# [N m s/rad] servo derivative gain, inside the torque clamp
+KV = float(_POSITION_DEFAULT["kv"])
 # Step-test margin over MAX_SPEED with no external load: joint coupling only.
 SPEED_MARGIN = 0.01
 
