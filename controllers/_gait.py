@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from khr3hv.fields import Limit, field, limits, number, out_of_range
+from khr3hv.fields import Limit, field, limits, out_of_range
 
 from ._balance import Balance, BalanceFields
 from ._kinematics import (
@@ -160,7 +160,7 @@ class GaitConfig(BalanceFields):
             # a plugin's field without a Limit: a finite number >= 0, as before
             v = getattr(self, f.name)
             if f.name not in declared and not (
-                number(v) and math.isfinite(v) and v >= 0
+                isinstance(v, int | float) and math.isfinite(v) and v >= 0
             ):
                 raise out_of_range(f.name, v, "a finite number >= 0")
         top = self.unload + self.lift_height

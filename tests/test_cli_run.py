@@ -226,7 +226,7 @@ def test_v_ref_spellings(tmp_path, capsys):
         capsys.readouterr()
         # an error names the spelling given
         assert main([*argv, flag, "7", "--out", str(tmp_path / "x")]) == 2
-        _one_line_error(capsys, f"{flag} = 7.0: must be in (0, 5) V")
+        _one_line_error(capsys, f"{flag} = 7.0 is out of range: must be in (0, 5) V")
 
 
 @pytest.mark.parametrize(

@@ -569,3 +569,33 @@ def test_a_sensed_sequencer_must_define_touched():
 
     with pytest.raises(TypeError, match="touched"):
         Blind(nsim=1, config=controllers.Table2Config())
+
+
+def test_gait_fields_declared_and_docs_tables_are_generated():
+    import dataclasses
+    import pathlib
+
+    from khr3hv import fields
+
+    for cls in (controllers.Table2Config, controllers.OpenLoopConfig):
+        declared = fields.limits(cls)
+        assert [f.name for f in dataclasses.fields(cls)] == list(declared), cls
+        assert all(lim.help and lim.kind for lim in declared.values()), cls
+
+    def own(cls, base):
+        inherited = {f.name for f in dataclasses.fields(base)}
+        rows = fields.markdown_table(cls).splitlines()[2:]
+        return [r for r in rows if r.split("`")[1] not in inherited]
+
+    gait = fields.markdown_table(controllers.GaitConfig).splitlines()[:2]
+    gait += own(controllers.GaitConfig, controllers.BalanceFields)
+    gait += own(controllers.Table2Config, controllers.GaitConfig)
+    gait += own(controllers.OpenLoopConfig, controllers.GaitConfig)
+    doc = (pathlib.Path(__file__).parents[1] / "docs" / "gait.md").read_text()
+    assert fields.markdown_table(controllers.BalanceFields) in doc
+    assert "\n".join(gait) in doc
+    # one message format, the field's range in it
+    with pytest.raises(
+        ValueError, match=r"^bend = 0.9 is out of range: .*\[0.1, 0.8\] rad"
+    ):
+        controllers.Table2Config(bend=0.9)

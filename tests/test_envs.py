@@ -286,3 +286,20 @@ def test_example_script_runs():
     )
     assert p.returncode == 0, p.stderr
     assert "random   mean return" in p.stdout and "table2   mean return" in p.stdout
+
+
+def test_walk_fields_declared_and_docs_table_is_generated():
+    import dataclasses
+    import pathlib
+
+    from khr3hv import fields
+
+    declared = fields.limits(envs.WalkConfig)
+    # terrain and adc are sections the scenario loader reads and checks
+    undeclared = {f.name for f in dataclasses.fields(envs.WalkConfig)} - set(declared)
+    assert undeclared == {"terrain", "adc"}
+    assert all(lim.help for lim in declared.values())
+    doc = (pathlib.Path(__file__).parents[1] / "docs" / "envs.md").read_text()
+    assert fields.markdown_table(envs.WalkConfig) in doc
+    with pytest.raises(envs.EnvConfigError, match=r"^fall_penalty = -1.0 is out of"):
+        envs.WalkConfig(fall_penalty=-1.0)

@@ -374,3 +374,28 @@ def test_batch_field_diff_sees_every_models_options():
     assert differing_fields([a, b, c]) == set()
     b.opt.timestep = 0.002
     assert differing_fields([a, b, c]) is None
+
+
+def _own_table(cls, base) -> str:
+    """fields.markdown_table(cls) without the fields cls inherits from base."""
+    import dataclasses
+
+    from khr3hv import fields
+
+    inherited = {f.name for f in dataclasses.fields(base)}
+    lines = fields.markdown_table(cls).splitlines()
+    return "\n".join(
+        lines[:2] + [r for r in lines[2:] if r.split("`")[1] not in inherited]
+    )
+
+
+def test_docs_field_tables_are_the_declared_ones():
+    import pathlib
+
+    from khr3hv import fields
+
+    doc = (pathlib.Path(__file__).parents[1] / "docs" / "terrains.md").read_text()
+    assert fields.markdown_table(T.Terrain) in doc
+    for cls in T.KINDS.values():
+        if cls is not T.Flat:
+            assert f"\n`{cls.kind}` (" in doc and _own_table(cls, T.Terrain) in doc
