@@ -5,6 +5,8 @@ Every configurable field is declared once, on its dataclass, with
 validates (and converts) an instance's fields with one message format,
 `NAME = VALUE is out of range: must be WORDS`; `limits(cls)` and `table(cls)`
 give the declarations to the loaders, the command line's help and the docs.
+OrNone, TupleOf and Text are the Limits of a field that may be None, of a
+tuple of numbers and of any string.
 
 Also here: reading a TOML file with one set of clear errors, and type checks
 (a field whose default is a number, or a tuple of numbers, must be given
@@ -122,13 +124,11 @@ class TupleOf(Limit):
 
     def words(self) -> str:
         # "sliding in (0, 10]", "x > 0 m", but "x: a finite number m"
-        parts = [(i.help, i.words()) for i in self.items]
-        sep = [" " if w[:1] in "i<>" else ": " for _, w in parts]
-        return (
-            "("
-            + ", ".join(h + s + w for (h, w), s in zip(parts, sep, strict=True))
-            + ")"
-        )
+        parts = []
+        for i in self.items:
+            w = i.words()
+            parts.append(f"{i.help} {w}" if w[:1] in "i<>" else f"{i.help}: {w}")
+        return "(" + ", ".join(parts) + ")"
 
     def convert(self, value: Any, name: str) -> Any:
         bad = out_of_range(name, value, self.words())
