@@ -154,7 +154,7 @@ def test_bad_spec_cli(tmp_path, capsys):
     spec = write(tmp_path, "[grid]\nterrain.stiffness = [1e9]\n")
     rc = cli.main(["sweep", str(spec), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert rc == 2 and "stiffness" in err and "1e6" in err
+    assert rc == 2 and "stiffness" in err and "[10, 1e+06]" in err
     assert not (tmp_path / "o").exists()
 
 
