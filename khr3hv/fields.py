@@ -5,6 +5,8 @@ Every configurable field is declared once, on its dataclass, with
 validates (and converts) an instance's fields with one message format,
 `NAME = VALUE is out of range: must be WORDS`; `limits(cls)` and `table(cls)`
 give the declarations to the loaders, the command line's help and the docs.
+OrNone, TupleOf and Text are the Limits of a field that may be None, of a
+tuple of numbers and of any string.
 
 Also here: reading a TOML file with one set of clear errors, and type checks
 (a field whose default is a number, or a tuple of numbers, must be given
@@ -93,6 +95,76 @@ class Limit:
         return v
 
     check = convert  # the loaders' name for it
+
+
+@dataclass(frozen=True)
+class OrNone(Limit):
+    """A Limit that also allows None (its help says what None means)."""
+
+    def words(self) -> str:
+        return f"{super().words()} or None"
+
+    def convert(self, value: Any, name: str) -> Any:
+        return None if value is None else super().convert(value, name)
+
+    check = convert
+
+
+@dataclass(frozen=True)
+class TupleOf(Limit):
+    """A tuple with one number per item, each within its Limit; an item's
+    help names it in the words ("(sliding in (0, 10], ...)")."""
+
+    kind: type = tuple
+    items: tuple[Limit, ...] = ()
+
+    def words(self) -> str:
+        # "sliding in (0, 10]", "x > 0 m", but "x: a finite number m"
+        parts = []
+        for i in self.items:
+            w = i.words()
+            parts.append(f"{i.help} {w}" if w[:1] in "i<>" else f"{i.help}: {w}")
+        return "(" + ", ".join(parts) + ")"
+
+    def convert(self, value: Any, name: str) -> Any:
+        bad = out_of_range(name, value, self.words())
+        try:
+            values = tuple(value)
+        except TypeError:
+            raise bad from None
+        if len(values) != len(self.items):
+            raise bad
+        try:
+            return tuple(
+                i.convert(v, name) for i, v in zip(self.items, values, strict=True)
+            )
+        except ConfigError:
+            raise bad from None
+
+    check = convert
+
+
+@dataclass(frozen=True)
+class Text(Limit):
+    """Any string: a name or a path that is checked where it is used."""
+
+    kind: type = str
+
+    def words(self) -> str:
+        return "a string"
+
+    def convert(self, value: Any, name: str) -> Any:
+        if not isinstance(value, str):
+            raise out_of_range(name, value, self.words())
+        return value
+
+    check = convert
+
+
+def out_of_range(name: str, value: Any, words: str) -> ConfigError:
+    """The one message format, for the checks a Limit cannot make (one
+    field against another): `NAME = VALUE is out of range: must be WORDS`."""
+    return ConfigError(f"{name} = {value!r} is out of range: must be {words}")
 
 
 def field(default: Any = dataclasses.MISSING, limit: Limit | None = None, **kw) -> Any:
