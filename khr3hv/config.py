@@ -274,110 +274,17 @@ def paths() -> list[str]:
     return [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
 
 
-# The SI unit of every numeric field ("1": a ratio, a count or a seed); the
-# reasons for the values are beside each field's definition. tests/test_config
-# checks that every numeric field of paths() is here.
-UNITS: dict[str, str] = {
-    **dict.fromkeys(
-        [f"terrain.{f}" for f in ("amplitude", "cell_size", "center", "clear_radius")]
-        + [f"terrain.{f}" for f in ("correlation_length", "extent", "flat_start")]
-        + [f"terrain.{f}" for f in ("height", "height_range", "height_scale", "run")]
-        + ["terrain.size", "terrain.start_x"],
-        "m",
-    ),
-    "terrain.angle": "rad",
-    "terrain.count": "1",
-    "terrain.damping": "N s/m",
-    "terrain.friction": "1",
-    "terrain.plate_mass": "kg",
-    "terrain.seed": "1",
-    "terrain.stiffness": "N/m",
-    "sensor.ms": "kg",
-    "sensor.bs": "N s/m",
-    "sensor.ks": "N/m",
-    "sensor.kn": "N/m^3",
-    "sensor.young": "Pa",
-    **dict.fromkeys(["sensor.length", "sensor.width", "sensor.height"], "m"),
-    "sensor.pi": "1/Pa",
-    **dict.fromkeys(["sensor.r0", "sensor.rmin", "sensor.rm", "sensor.rf"], "Ohm"),
-    "sensor.current": "A",
-    **dict.fromkeys(["sensor.supply", "sensor.vt"], "V"),
-    **dict.fromkeys(
-        [
-            f"controller.{f}"
-            for f in (
-                "ankle_rate_gain",
-                "hip_rate_gain",
-                "calib_time",
-                "center_time",
-                "down_time",
-                "dwell_time",
-                "leak_time",
-                "lift_time",
-                "settle_time",
-                "shift_time",
-                "swing_time",
-                "tilt_tau",
-                "wait_unload_time",
-            )
-        ],
-        "s",
-    ),
-    **dict.fromkeys(
-        [
-            f"controller.{f}"
-            for f in (
-                "calm_roughness",
-                "calm_step_length",
-                "com_target",
-                "crouch",
-                "land_height",
-                "lift_height",
-                "probe_depth",
-                "rough_roughness",
-                "rough_step_length",
-                "step_length",
-                "unload",
-                "wait_unload",
-            )
-        ],
-        "m",
-    ),
-    **dict.fromkeys(
-        ["controller.ankle_tilt_gain", "controller.hip_tilt_gain"], "rad/rad"
-    ),
-    **dict.fromkeys(
-        ["controller.balance_limit", "controller.bend", "controller.shift_roll"], "rad"
-    ),
-    **dict.fromkeys(["controller.v_ref", "controller.touch_margin"], "V"),
-    **dict.fromkeys(
-        [
-            "controller.gate_from",
-            "controller.gate_samples",
-            "controller.n_steps",
-            "controller.roughness_decay",
-        ],
-        "1",
-    ),
-    **dict.fromkeys(["controller.probe_speed", "controller.unload_speed"], "m/s"),
-    "controller.wait_integral_gain": "1/s",
-    "adc.bits": "1",
-    **dict.fromkeys(["adc.full_scale", "adc.noise"], "V"),
-    "adc.period": "s",
-    **dict.fromkeys(["imu.gyro_range", "imu.gyro_noise", "imu.gyro_bias"], "rad/s"),
-    **dict.fromkeys(["imu.accel_range", "imu.accel_noise", "imu.accel_bias"], "m/s^2"),
-    **dict.fromkeys(["imu.bits", "imu.scale_error"], "1"),
-    "run.duration": "s",
-    "run.perturb_xy": "m",
-    "run.perturb_yaw": "rad",
-    "run.seed": "1",
-}
+def unit(path: str) -> str:
+    """The SI unit of section.field as its declaration gives it ("1": a
+    ratio, a count, a seed or a text)."""
+    lim = field_limit(path)
+    return (lim.unit if lim is not None else "") or "1"
 
 
 def axis_label(path: str) -> str:
     """`path [unit]` for a plot axis (the bare path for a ratio or a text)."""
-    unit = UNITS.get(path, "1")
-    return path if unit == "1" else f"{path} [{unit}]"
+    u = unit(path)
+    return path if u == "1" else f"{path} [{u}]"
 
 
 def _names(cls: type) -> list[str]:

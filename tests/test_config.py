@@ -210,11 +210,19 @@ def _field_types() -> dict[str, str]:
     return out
 
 
-def test_every_numeric_field_has_a_unit():
+def test_every_field_declares_its_limit_and_numbers_their_unit():
     types = _field_types()
-    numeric = [p for p in config.paths() if p in types and types[p] != "str"]
-    numeric = [p for p in numeric if types[p] != "bool"]
-    assert numeric and [p for p in numeric if p not in config.UNITS] == []
-    assert set(config.UNITS) <= set(config.paths())
+    named = {"terrain.preset", "terrain.kind", "sensor.preset", "sensor.pads"}
+    named.add("controller.name")
+    undeclared = [p for p in config.paths() if config.field_limit(p) is None]
+    assert sorted(undeclared) == sorted(named)
+    numeric = [p for p in config.paths() if types.get(p) in ("float", "int")]
+    # counts, seeds and ratios have no unit; every other number names one
+    unitless = {"terrain.count", "terrain.seed", "run.seed", "adc.bits", "imu.bits"}
+    unitless |= {"imu.scale_error", "controller.gate_from", "controller.n_steps"}
+    unitless |= {"controller.gate_samples", "controller.roughness_decay"}
+    assert {p for p in numeric if config.unit(p) == "1"} == unitless
+    assert all(config.field_limit(p).help for p in config.paths() if p not in named)
+    assert config.unit("sensor.ks") == "N/m" and config.unit("adc.period") == "s"
     assert config.axis_label("terrain.stiffness") == "terrain.stiffness [N/m]"
     assert config.axis_label("run.seed") == "run.seed"
