@@ -18,7 +18,6 @@ import time
 
 import mujoco
 import numpy as np
-from khr3hv.terrains import _core
 
 from khr3hv import episode, robot, scene, terrains
 
@@ -35,13 +34,27 @@ VARIANTS = {
 
 @contextlib.contextmanager
 def variant(points=None, condim=None):
-    old = robot.SOLE_POINTS, _core.HFIELD_CONDIM
+    """Sole points, and the height fields' contact dimension set in each
+    built model: the terrains package has no public setting for it. Capped
+    as the ground caps it, by the friction it has (the ground's priority
+    makes its condim the contacts')."""
+    old = robot.SOLE_POINTS, scene.build_model
+
+    def build_model(*args, **kw):
+        m = old[1](*args, **kw)
+        hf = m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD
+        fr = m.geom_friction[hf]
+        full = np.where(fr[:, 2] > 0, 6, np.where(fr[:, 1] > 0, 4, 3))
+        m.geom_condim[hf] = np.minimum(condim, full)
+        return m
+
     robot.SOLE_POINTS = points or old[0]
-    _core.HFIELD_CONDIM = condim if condim is not None else old[1]
+    if condim is not None:
+        scene.build_model = build_model
     try:
         yield
     finally:
-        robot.SOLE_POINTS, _core.HFIELD_CONDIM = old
+        robot.SOLE_POINTS, scene.build_model = old
 
 
 def step_split(terrain, n=1500) -> tuple[float, float, float]:

@@ -125,3 +125,40 @@ def test_one_module_per_command():
         assert list(sub.choices) == [cmd], name
     files = {f.stem for f in (REPO / "khr3hv").glob("*_cmd.py")}
     assert {n.removeprefix("khr3hv.") for n in cli.COMMANDS} == files
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def test_scripts_use_only_the_public_api():
+    """Scripts under scripts/ show how the package is used: no private module
+    or name imported, or reached through an imported module
+    (`controllers._gait`)."""
+    files = sorted((REPO / "scripts").rglob("*.py"))
+    assert len(files) > 10
+    bad = []
+    for f in files:
+        tree = ast.parse(f.read_text())
+        imported = set()  # the names imports bind in the script
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    if any(map(_private, a.name.split("."))):
+                        bad.append(f"{f.name}:{node.lineno}: import {a.name}")
+                    imported.add(a.asname or a.name.split(".")[0])
+            elif isinstance(node, ast.ImportFrom):
+                names = [a.name for a in node.names]
+                if any(map(_private, (node.module or "").split("."))) or any(
+                    map(_private, names)
+                ):
+                    bad.append(f"{f.name}:{node.lineno}: from {node.module} {names}")
+                imported.update(a.asname or a.name for a in node.names)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and _private(node.attr):
+                root = node.value
+                while isinstance(root, ast.Attribute):
+                    root = root.value
+                if isinstance(root, ast.Name) and root.id in imported:
+                    bad.append(f"{f.name}:{node.lineno}: {ast.unparse(node)}")
+    assert bad == []

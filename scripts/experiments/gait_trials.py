@@ -1,6 +1,6 @@
 """Gait trials on the paper's presets: falls, steps and speed per preset.
 
-    .venv/bin/python docs/experiments/gait_trials.py CONTROLLER DURATION \\
+    .venv/bin/python scripts/experiments/gait_trials.py CONTROLLER DURATION \\
         PRESET[,PRESET...] FIRST:STOP ['{"config": "overrides"}'] \\
         ['{"terrain": "overrides"}']
 

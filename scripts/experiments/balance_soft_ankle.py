@@ -3,7 +3,7 @@ the landed foot's ankle servos (pitch and roll) run at a fraction of their
 gain for a while after each touchdown, so that the sole could conform to a
 bump; the KRS servos' "stretch" setting does this on the real robot.
 
-    .venv/bin/python docs/experiments/balance_soft_ankle.py PRESET SEEDS \\
+    .venv/bin/python scripts/experiments/balance_soft_ankle.py PRESET SEEDS \\
         GAIN_FRACTION SECONDS
 
 e.g. `non-smooth-hard 20 0.2 0.2` (results in docs/experiments/balance.md).

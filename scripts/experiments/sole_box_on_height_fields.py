@@ -6,7 +6,7 @@ fields (only the sole's sphere points meet them; flat ground is unchanged).
 Prints wall time, falls and distances per preset; the metrics are also
 compared value for value.
 
-    .venv/bin/python docs/experiments/sole_box_on_height_fields.py [--repeats 2]
+    .venv/bin/python scripts/experiments/sole_box_on_height_fields.py [--repeats 2]
 """
 
 import argparse
