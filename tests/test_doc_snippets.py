@@ -52,6 +52,8 @@ def test_blocks_are_found_and_markers_rare():
     assert any("import mujoco.batch" in c for c in sensor)
     skipped = [b for b in BLOCKS if b[2].startswith(SKIP_MARKER)]
     assert len(skipped) <= max(2, len(BLOCKS) // 5), skipped
+    for name in names:  # a page of fragments only would run nothing
+        assert any(n == name and not c.startswith(SKIP_MARKER) for n, _, c in BLOCKS)
 
 
 def test_python_blocks_extracts_fences(tmp_path):
@@ -180,7 +182,7 @@ def shell_commands(lines: list[str]) -> list[tuple[str, str | None]]:
 def skip_reason(cmd: str) -> str | None:
     if EXAMPLE_INSTALL.match(cmd):
         return None
-    if cmd in LONG:
+    if re.sub(r"^\S*/khr3hv ", "khr3hv ", cmd) in LONG:  # .venv/bin/khr3hv too
         return "long"
     for pattern, reason in SKIPS:
         if re.search(pattern, cmd):
@@ -195,6 +197,8 @@ SHELL = {
     for p in DOCS
 }
 SHELL = {name: cmds for name, cmds in SHELL.items() if cmds}
+# Pages whose every command is LONG, and the one .ci/run runs after the suite
+RUN_BY_CI = {"docs/paper.md": "khr3hv reproduce --quick"}
 
 
 def test_shell_blocks_extracts_fences_and_indented_blocks(tmp_path):
@@ -233,7 +237,7 @@ def test_shell_commands_found_and_skips_few():
     assert not unknown, f"commands the test does not know how to run: {unknown}"
     skipped = [(name, c, skip_reason(c)) for name, c in cmds if skip_reason(c)]
     ran = len(cmds) - len(skipped)
-    # 13 run, 13 skipped (5 display, 3 install, 3 synopses, port, cluster)
+    # 22 run, 16 skipped (5 display, 3 install, 3 synopses, 3 long, port, cluster)
     assert ran >= 10, cmds
     assert len(skipped) <= 16, "a new skipped command: run it if you can\n" + "\n".join(
         map(str, skipped)
@@ -250,8 +254,18 @@ def _argv(cmd: str) -> list[str]:
     raise AssertionError(f"not a command this test runs: {cmd}")
 
 
+def test_pages_that_run_no_command_here_are_run_by_ci():
+    idle = {n for n, v in SHELL.items() if all(skip_reason(c) for _, c, _ in v)}
+    assert idle == RUN_BY_CI.keys()
+    ci = (ROOT / ".ci" / "run").read_text()
+    for name, cmd in RUN_BY_CI.items():
+        assert all(skip_reason(c) == "long" for _, c, _ in SHELL[name]), name
+        assert any(c.startswith(cmd) for _, c, _ in SHELL[name]), name
+        assert f"/khr3hv {cmd.removeprefix('khr3hv ')} " in ci, cmd
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(SHELL))
+@pytest.mark.parametrize("name", sorted(SHELL.keys() - RUN_BY_CI.keys()))
 def test_doc_shell_commands_run(name, tmp_path):
     shutil.copytree(ROOT / "examples", tmp_path / "examples")
     env = {**os.environ, "MPLBACKEND": "Agg"}
@@ -284,8 +298,7 @@ def test_doc_shell_commands_run(name, tmp_path):
             assert r.returncode == 2, where
             assert r.stderr.strip().splitlines()[-1] == expect, where
     print("\n".join(["skipped:", *skipped]))
-    if not ran:
-        pytest.skip("; ".join(skipped))
+    assert ran, f"{name}: no command ran, each was skipped:\n" + "\n".join(skipped)
 
 
 # Commands that are not run (inline in the text, or skipped above) still name
