@@ -267,18 +267,3 @@ def readout(params: SensorParams, z, force=0.0) -> dict[str, np.ndarray]:
 def steady_state(params: SensorParams, force) -> dict[str, np.ndarray]:
     """Every output at rest under a constant force [N]."""
     return readout(params, deflection(params, force), force)
-
-
-def saturation_force(params: SensorParams) -> float:
-    """The static force [N] above which R reaches its floor rmin."""
-    from scipy.optimize import brentq
-
-    def excess(f: float) -> float:
-        return float(steady_state(params, f)["R"][()]) - params.rmin * (1 + 1e-12)
-
-    hi = 1.0
-    while excess(hi) > 0:
-        hi *= 2
-        if hi > 1e9:
-            return math.inf
-    return brentq(excess, 0.0, hi, xtol=1e-9)

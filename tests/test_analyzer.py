@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _common import EXAMPLE_DATA as EXAMPLES
+from _common import WALK_CSV
 
 from khr3hv import analyzer
 from khr3hv.episode import CONTACT_FORCE, MIN_AIR_TIME
 
 FIXTURE = Path(__file__).parent / "fixtures" / "analyzer_stream.csv"
-EXAMPLES = Path(__file__).parents[1] / "examples" / "data"
 
 
 def _fixture_rows():
@@ -487,7 +488,7 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
     assert both["recording.rrd"]["steps"] == s["steps"]
 
 
-WALK = str(EXAMPLES / "analyzer_walk_synthetic.csv")
+WALK = str(WALK_CSV)
 
 
 def _analyze_error(capsys, *needles, cmd="analyze"):
@@ -519,20 +520,14 @@ def test_analyze_refuses_unwritable_outputs_before_writing(tmp_path, capsys):
     assert (tmp_path / "afile").read_text() == "mine"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
-def test_analyze_refuses_a_read_only_directory(tmp_path, capsys):
+def test_analyze_refuses_a_read_only_directory(read_only_dir, capsys):
     from khr3hv import cli
 
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        for opt in ("--plot", "--json"):
-            assert cli.main(["analyze", WALK, opt, str(ro / "x.png")]) == 2
-            _analyze_error(capsys, "is not writable")
-        assert list(ro.iterdir()) == []
-    finally:
-        ro.chmod(0o755)
+    ro = read_only_dir
+    for opt in ("--plot", "--json"):
+        assert cli.main(["analyze", WALK, opt, str(ro / "x.png")]) == 2
+        _analyze_error(capsys, "is not writable")
+    assert list(ro.iterdir()) == []
 
 
 def test_analyze_write_failure_removes_what_it_wrote(tmp_path, monkeypatch, capsys):

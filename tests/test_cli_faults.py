@@ -9,11 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from _common import ROOT
+from _common import WALK_CSV as WALK
 
 from khr3hv.cli import main
-
-ROOT = Path(__file__).parents[1]
-WALK = ROOT / "examples" / "data" / "analyzer_walk_synthetic.csv"
 
 
 def _one_error(capsys, argv, *words):

@@ -4,6 +4,7 @@ import json
 import os
 
 import pytest
+from _common import EPISODE_METRICS, QUICK_RUN
 
 from khr3hv.cli import main
 
@@ -29,12 +30,7 @@ def test_summary_schema(rerun_run):
     s = json.loads((rerun_run / "summary.json").read_text())
     for key in (
         "scenario",
-        "fell",
-        "fall_time_s",
-        "steps",
-        "distance_m",
-        "mean_step_s",
-        "mean_transit_delay_s",
+        *EPISODE_METRICS,
         "mean_land_speed_m_s",
         "peak_force_n",
         "versions",
@@ -177,8 +173,7 @@ def test_force_rechecks_after_the_episode(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(episode, "run", run_and_save)
     before = _tree(d)
-    argv = ["run", "--duration", "0.1", "--no-rerun", "--no-plots", "--quiet"]
-    assert main([*argv, "--out", str(d), "--force"]) == 2
+    assert main([*QUICK_RUN, "--out", str(d), "--force"]) == 2
     assert "'notes.txt'" in capsys.readouterr().err
     after = _tree(d)
     assert after.pop("notes.txt")[0] == b"mine"
@@ -308,7 +303,7 @@ def _one_line_error(capsys, *needles, last=False):
     return err
 
 
-RUN = ["run", "--duration", "0.1", "--no-rerun", "--no-plots", "--quiet"]
+RUN = list(QUICK_RUN)
 
 
 def test_out_under_a_file_or_with_nul_refused(tmp_path, capsys):
@@ -321,17 +316,11 @@ def test_out_under_a_file_or_with_nul_refused(tmp_path, capsys):
     assert (tmp_path / "afile").read_text() == "mine"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
-def test_out_in_a_read_only_directory_refused(tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        assert main([*RUN, "--out", str(ro / "run")]) == 2
-        _one_line_error(capsys, "is not writable")
-        assert list(ro.iterdir()) == []
-    finally:
-        ro.chmod(0o755)
+def test_out_in_a_read_only_directory_refused(read_only_dir, capsys):
+    ro = read_only_dir
+    assert main([*RUN, "--out", str(ro / "run")]) == 2
+    _one_line_error(capsys, "is not writable")
+    assert list(ro.iterdir()) == []
 
 
 def test_write_failure_is_an_error_and_leaves_nothing(tmp_path, monkeypatch, capsys):

@@ -7,8 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-METRICS = ("fell", "steps", "distance_m", "mean_step_s", "mean_transit_delay_s")
+from _common import EPISODE_METRICS
 
 
 def khr3hv(*args, cwd):
@@ -61,7 +60,7 @@ def test_inspect_reproduces_summary(default_run):
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout)
     want = json.loads((out / "summary.json").read_text())
-    for k in METRICS:
+    for k in EPISODE_METRICS:
         assert got[k] == want[k], k
 
 

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from _common import EPISODE_METRICS
 
 from khr3hv import episode, robot
 from khr3hv.mcu import ADCConfig
@@ -19,12 +20,7 @@ def test_metrics_and_trace(short):
     cfg, r = short
     m = r.metrics
     for k in (
-        "fell",
-        "fall_time_s",
-        "steps",
-        "distance_m",
-        "mean_step_s",
-        "mean_transit_delay_s",
+        *EPISODE_METRICS,
         "mean_land_speed_m_s",
         "peak_force_l_n",
         "peak_force_r_n",

@@ -1,15 +1,12 @@
 """Calibration: the fit recovers known parameters within its uncertainties,
 identifiability is reported, presets round-trip through TOML."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from _common import EXAMPLE_DATA as EXAMPLES
 
 from khr3hv import fit
 from khr3hv.sensor import SensorParams, preset
-
-EXAMPLES = Path(__file__).parents[1] / "examples" / "data"
 
 
 def _truth(path):

@@ -6,6 +6,7 @@ import socket
 
 import numpy as np
 import pytest
+from _common import EPISODE_METRICS
 
 from khr3hv.cli import main
 
@@ -29,15 +30,7 @@ def run_dir(tmp_path_factory):
     return out
 
 
-KEYS = (
-    "fell",
-    "fall_time_s",
-    "steps",
-    "distance_m",
-    "mean_step_s",
-    "mean_transit_delay_s",
-    "peak_force_n",
-)
+KEYS = (*EPISODE_METRICS, "peak_force_n")
 
 
 def test_round_trip_matches_summary(run_dir):

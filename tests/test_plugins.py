@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _common import QUICK_RUN
 from _site import install, install_project
 
 from khr3hv import cli, config, controllers, episode, sweep, terrains
@@ -122,7 +123,8 @@ def test_two_point_sweep_on_threads_and_ray(site, tmp_path):
     assert [e.config.controller for e in p.episodes] == ["reflex", "reflex"]
     assert [e.config.controller_config.v_margin for e in p.episodes] == [0.15, 0.25]
     local = sweep.run_sweep(p, tmp_path / "local", threads=1, progress=False)
-    ray = pytest.importorskip("ray")
+    import ray  # in the test extra: missing, the test fails
+
     ray.init(
         num_cpus=2, include_dashboard=False, log_to_driver=False,
         _node_ip_address="127.0.0.1",
@@ -181,8 +183,7 @@ def test_broken_and_duplicate_plugins_get_one_line(site, tmp_path, capsys):
     # the built-ins keep working: table2 is still the built-in
     assert controllers.controller_class("table2") is controllers.Table2
     code = cli.main(
-        ["run", "--duration", "0.1", "--no-rerun", "--no-plots", "--quiet",
-         "--out", str(tmp_path / "ok")]
+        [*QUICK_RUN, "--out", str(tmp_path / "ok")]
     )  # fmt: skip
     assert code == 0
     capsys.readouterr()

@@ -264,9 +264,25 @@ def test_forward_is_idempotent_and_reset_clears_state():
     np.testing.assert_array_equal(data.plugin_state, 0)
 
 
+def saturation_force(params: sensor.SensorParams) -> float:
+    """The static force [N] above which R reaches its floor rmin."""
+    from scipy.optimize import brentq
+
+    def excess(f: float) -> float:
+        r = float(sensor.steady_state(params, f)["R"][()])
+        return r - params.rmin * (1 + 1e-12)
+
+    hi = 1.0
+    while excess(hi) > 0:
+        hi *= 2
+        if hi > 1e9:
+            return math.inf
+    return brentq(excess, 0.0, hi, xtol=1e-9)
+
+
 def test_saturation_is_reported_and_R_held_at_floor():
     params = sensor.SensorParams()
-    f_sat = sensor.saturation_force(params)
+    f_sat = saturation_force(params)
     assert 25 < f_sat < 40
     heavy = run(block_spec(mass=1.2 * f_sat / G).compile(), 600)[0][-1]
     assert heavy[FF("saturated")] == 1

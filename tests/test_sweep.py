@@ -566,7 +566,8 @@ def test_a_file_sweep_does_not_read_is_refused(tmp_path, capsys):
 
 @pytest.mark.slow  # ~20 s, mostly starting Ray
 def test_ray_backend_same_table(finished, tmp_path):
-    ray = pytest.importorskip("ray")
+    import ray  # in the test extra: missing, the test fails
+
     spec, ref_out, _ = finished
     ray.init(
         num_cpus=2,
@@ -615,22 +616,16 @@ def test_out_a_file_or_under_one_refused(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "spec.toml"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only dirs")
-def test_out_in_a_read_only_directory_refused(tmp_path, capsys):
+def test_out_in_a_read_only_directory_refused(tmp_path, read_only_dir, capsys):
     from khr3hv import cli
 
     spec = write(tmp_path, TINY)
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        assert cli.main(["sweep", str(spec), "--out", str(ro / "o"), "--quiet"]) == 2
-        _sweep_error(capsys, "is not writable")
-        assert cli.main(["sweep", str(spec), "--out", str(ro), "--quiet"]) == 2
-        _sweep_error(capsys, "is not writable")
-        assert list(ro.iterdir()) == []
-    finally:
-        ro.chmod(0o755)
+    ro = read_only_dir
+    assert cli.main(["sweep", str(spec), "--out", str(ro / "o"), "--quiet"]) == 2
+    _sweep_error(capsys, "is not writable")
+    assert cli.main(["sweep", str(spec), "--out", str(ro), "--quiet"]) == 2
+    _sweep_error(capsys, "is not writable")
+    assert list(ro.iterdir()) == []
 
 
 def test_write_failure_is_an_error(tmp_path, monkeypatch, capsys):
