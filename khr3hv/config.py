@@ -239,22 +239,32 @@ def field_limit(path: str) -> Limit | None:
 
 
 def fields_markdown() -> str:
-    """Every configurable field, one table per class, as docs/fields.md
-    shows them: generated from the field declarations."""
-    titles = {
-        "terrain": "terrain kind",
-        "controller": "controller",
-    }
+    """Every configurable field, a table per section, as docs/fields.md shows
+    them: generated from the declarations. Where a section has one class per
+    terrain kind or controller, the fields they all declare alike come first,
+    then each class's own."""
     out = []
     for section in SECTIONS:
-        for name, cls in section_classes(section):
-            if not fields.limits(cls):
-                continue
-            head = f"`[{section}]`"
-            if section in titles:
-                head += f", {titles[section]} `{name}`"
-            out += [f"## {head}", "", fields.markdown_table(cls), ""]
+        classes = [(n, c) for n, c in section_classes(section) if fields.limits(c)]
+        common = set.intersection(*(set(fields.limits(c).items()) for _, c in classes))
+        shared = {n for n, _ in common} - {"base_dir"}
+        if len(classes) > 1 and shared:
+            head = f"## `[{section}]`, every {section.replace('terrain', 'kind')}"
+            out += [head, "", fields.markdown_table(classes[0][1], shared), ""]
+        for name, cls in classes:
+            own = set(fields.limits(cls)) - {"base_dir"}
+            if len(classes) > 1:
+                own -= shared
+                if not own:
+                    continue
+                head = f"## `[{section}]`, {_OF[section]} `{name}`"
+            else:
+                head = f"## `[{section}]`"
+            out += [head, "", fields.markdown_table(cls, own), ""]
     return "\n".join(out)
+
+
+_OF = {"terrain": "kind", "controller": "controller"}
 
 
 def near_miss(word: str, allowed) -> str:

@@ -199,11 +199,13 @@ def check(obj: Any, prefix: str = "") -> None:
             object.__setattr__(obj, name, value)
 
 
-def table(cls: type) -> list[tuple[str, str, str, str, str]]:
-    """(field, kind, default, allowed, help) for each declared field of cls:
-    the rows of a parameter table in the docs or in --help."""
+def table(cls: type, only=None) -> list[tuple[str, str, str, str, str]]:
+    """(field, kind, default, allowed, help) for each declared field of cls
+    (those named in `only`, if given): the rows of a parameter table."""
     rows = []
     for f in dataclasses.fields(cls):
+        if only is not None and f.name not in only:
+            continue
         lim = f.metadata.get("limit")
         if lim is None:
             continue
@@ -218,10 +220,11 @@ def table(cls: type) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
-def markdown_table(cls: type) -> str:
-    """table(cls) as a Markdown table."""
+def markdown_table(cls: type, only=None) -> str:
+    """table(cls, only) as a Markdown table."""
     lines = ["| field | kind | default | allowed | meaning |", "|---|---|---|---|---|"]
-    lines += ["| " + " | ".join((f"`{r[0]}`", *r[1:])) + " |" for r in table(cls)]
+    rows = table(cls, only)
+    lines += ["| " + " | ".join((f"`{r[0]}`", *r[1:])) + " |" for r in rows]
     return "\n".join(lines)
 
 

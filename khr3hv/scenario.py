@@ -62,14 +62,8 @@ def options() -> dict[str, Option]:
         "controller": Option(
             "--controller", "controller.name", "controller name (`khr3hv list`; table2)"
         ),
-        "v_ref": Option(
-            "--v-ref", "controller.v_ref", "table2 threshold V_REF [V]", float
-        ),
-        "balance": Option(
-            "--balance",
-            "controller.balance",
-            "balance layer: none (the gait alone) or imu (torso IMU feedback)",
-        ),
+        "v_ref": _declared("--v-ref", "controller.v_ref", "table2: "),
+        "balance": _declared("--balance", "controller.balance"),
         "sensor": Option("--sensor", "sensor.preset", "sensor preset or .toml file"),
         "pads": Option("--pads", "sensor.pads", "foot pads: single or quad"),
         "name": Option(
@@ -79,14 +73,15 @@ def options() -> dict[str, Option]:
         ),
     }
     for f in dataclasses.fields(config.RunConfig):
-        lim = f.metadata["limit"]
-        out[f.name] = Option(
-            "--" + f.name.replace("_", "-"),
-            f"run.{f.name}",
-            f"{lim.help} ({lim.words().removeprefix('in ')})",
-            lim.kind,
-        )
+        out[f.name] = _declared("--" + f.name.replace("_", "-"), f"run.{f.name}")
     return out
+
+
+def _declared(flag: str, path: str, lead: str = "") -> Option:
+    """The option of a declared field: its help and allowed values."""
+    lim = config.field_limit(path)
+    words = lim.words().removeprefix("in ")
+    return Option(flag, path, f"{lead}{lim.help} ({words})", lim.kind)
 
 
 @dataclasses.dataclass

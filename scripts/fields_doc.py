@@ -13,11 +13,12 @@ Generated from the fields' declarations by `python scripts/fields_doc.py`
 (a test fails when this page and the code differ). Each field is declared
 once, on its dataclass, with its kind, range, unit and a one-line help; the
 same declaration checks a value (`NAME = VALUE is out of range: must be
-ALLOWED`), labels a sweep's axes and fills this page. A scenario file sets
-them as `[section] field = value`, a sweep as `section.field`, and `khr3hv
-run` as `--set section.field=value`. Checks across fields (for example the
-sensor's natural-frequency and damping limits, docs/sensor.md) are stated
-on the pages of their sections.
+ALLOWED`), gives `khr3hv run --help` its texts, labels a sweep's axes and
+fills this page. A scenario file sets a field as `[section] field = value`
+and a sweep as `section.field` (every field here can be swept); the `flat`
+terrain kind has only the fields every kind has. Checks across fields (for
+example the sensor's natural-frequency and damping limits, docs/sensor.md)
+are stated on the pages of their sections.
 
 """
 

@@ -5,6 +5,7 @@ all of them."""
 
 import dataclasses
 import math
+from pathlib import Path
 
 import pytest
 
@@ -226,3 +227,19 @@ def test_every_field_declares_its_limit_and_numbers_their_unit():
     assert config.unit("sensor.ks") == "N/m" and config.unit("adc.period") == "s"
     assert config.axis_label("terrain.stiffness") == "terrain.stiffness [N/m]"
     assert config.axis_label("run.seed") == "run.seed"
+
+
+def test_the_field_page_is_the_declarations():
+    import importlib.util
+
+    path = Path(__file__).parents[1] / "scripts" / "fields_doc.py"
+    spec = importlib.util.spec_from_file_location("fields_doc", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.PAGE.read_text() == mod.text(), "run python scripts/fields_doc.py"
+    # every field a sweep may set is on the page, under its section
+    page = mod.PAGE.read_text()
+    for p in config.paths():
+        section, _, name = p.partition(".")
+        if config.field_limit(p) is not None and name != "base_dir":
+            assert f"| `{name}` |" in page, p
