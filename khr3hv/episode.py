@@ -39,15 +39,20 @@ import numpy as np
 
 from khr3hv import controllers, robot, scene, terrains
 from khr3hv.config import EpisodeConfig, RunConfig, check_ticks, limit
+from khr3hv.events import (
+    CONTACT_FORCE,
+    FALL_HEIGHT_FRACTION,
+    FALL_TILT,
+    MIN_AIR_TIME,
+    MIN_LIFT,
+    Detector,
+    in_contact,
+    is_fall,
+)
 from khr3hv.imu import IMU, period_means
 from khr3hv.mcu import MCU
 from khr3hv.sensor import NOUT, OUTPUTS
 
-FALL_HEIGHT_FRACTION = 0.6
-FALL_TILT = math.radians(45)
-CONTACT_FORCE = 0.1  # [N] on the foot pad: contact
-MIN_AIR_TIME = 0.03  # [s]
-MIN_LIFT = 0.005  # [m]
 _F, _V = OUTPUTS.index("f_press"), OUTPUTS.index("V_out")
 
 
@@ -146,16 +151,6 @@ def metric_v_ref(controller_config) -> float:
     if isinstance(controller_config, dict):
         return float(controller_config.get("v_ref", default))
     return float(getattr(controller_config, "v_ref", default))
-
-
-def is_fall(torso_z, torso_zz):
-    """The fall definition: torso height [m] below FALL_HEIGHT_FRACTION of
-    the standing height, or its z axis's world-z component (the cosine of the
-    tilt) below cos(FALL_TILT). Works on scalars and arrays."""
-    # (a cosine beyond [-1, 1] compares as clipped to it: cos(FALL_TILT) is inside)
-    return (np.asarray(torso_z) < FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT) | (
-        np.asarray(torso_zz) < math.cos(FALL_TILT)
-    )
 
 
 def foot_readings(sensordata: np.ndarray, slices) -> tuple[np.ndarray, np.ndarray]:
@@ -385,25 +380,21 @@ def run(
 
 class Metrics:
     """Ground-truth bookkeeping per control tick, vectorised over sims (also
-    what khr3hv.rrd rebuilds a recording's metrics with)."""
+    what khr3hv.rrd rebuilds a recording's metrics with); the gait events
+    are khr3hv.events.Detector's, fed one tick at a time."""
 
     def __init__(self, nsim: int, v_ref: float, period: float):
         self.nsim, self.v_ref, self.period = nsim, v_ref, period
-        self.min_air = max(1, math.ceil(MIN_AIR_TIME / period - 1e-9))
+        self.events = Detector(nsim, min_air=MIN_AIR_TIME)
         self.fell = np.zeros(nsim, bool)
         self.fall_time = np.full(nsim, np.nan)
         self.x_fall = np.full(nsim, np.nan)
-        self.air = np.zeros((nsim, 2), np.int64)  # ticks out of contact
-        self.z_off = np.zeros((nsim, 2))  # foot z at lift-off
-        self.z_max = np.zeros((nsim, 2))
-        self.pending = np.full((nsim, 2), np.nan)  # touchdown time awaiting V_REF
-        self.touchdowns: list[list[float]] = [[] for _ in range(nsim)]
-        self.steps: list[list[list[float]]] = [[] for _ in range(nsim)]
-        self.delays: list[list[float]] = [[] for _ in range(nsim)]
+        self.touchdowns = self.events.touchdowns
+        self.steps = self.events.steps
+        self.delays = self.events.delays
         self.land_speed: list[list[float]] = [[] for _ in range(nsim)]
         self.z_prev = np.full((nsim, 2), np.nan)
         self.peak = np.zeros((nsim, 2))
-        self.was_contact = np.ones((nsim, 2), bool)
         self.x_last = np.zeros(nsim)
         self.x_frozen = np.full(nsim, np.nan)
 
@@ -426,43 +417,19 @@ class Metrics:
         # tick 0 is the reset's forward pass (no warm start): a force spike
         if k > 0:
             self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
-        contact = f > CONTACT_FORCE
-        lift = ~contact & self.was_contact
-        if lift.any():
-            self.z_off[lift] = foot_z[lift]
-            self.z_max[lift] = foot_z[lift]
-        self.z_max = np.where(~contact, np.maximum(self.z_max, foot_z), self.z_max)
-        land = contact & ~self.was_contact
-        if land.any():
-            step = (
-                land
-                & (self.air >= self.min_air)
-                & (self.z_max - self.z_off >= MIN_LIFT)
-                & live[:, None]
-            )
+        step = self.events.update(
+            (t,),
+            in_contact(f)[None],
+            (v > self.v_ref)[None],
+            foot_z[None],
+            live[None],
+        )[0]
+        if step.any():
             for i, j in zip(*np.nonzero(step), strict=True):
-                self.touchdowns[i].append(t)
-                self.steps[i].append([int(j), t, math.nan])
-                self.pending[i, j] = t
                 # downward foot speed over the tick that ended in contact
                 speed = (self.z_prev[i, j] - foot_z[i, j]) / self.period
                 self.land_speed[i].append(speed)
         self.z_prev = foot_z.copy()
-        waiting = ~np.isnan(self.pending)
-        if waiting.any():
-            cross = waiting & (v > self.v_ref) & live[:, None]
-            for i, j in zip(*np.nonzero(cross), strict=True):
-                self.delays[i].append(t - self.pending[i, j])
-                last = [s for s in self.steps[i] if s[0] == j][-1]
-                last[2] = t - self.pending[i, j]
-                self.pending[i, j] = np.nan
-        self.air = np.where(contact, 0, self.air + 1)
-        # only a real lift-off (as long and as high as a step's) ends the wait
-        # for V_REF; a landing bounce or a rock onto the other foot does not
-        lifted = (self.air >= self.min_air) & (self.z_max - self.z_off >= MIN_LIFT)
-        if lifted.any():
-            self.pending[lifted] = np.nan
-        self.was_contact = contact
 
     def finish(self, x_start, x_end) -> dict[str, np.ndarray]:
         x_end = np.where(np.isnan(self.x_frozen), x_end, self.x_frozen)
