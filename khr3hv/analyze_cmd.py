@@ -37,7 +37,7 @@ def register(subparsers) -> None:
 
 
 def handle(args) -> int:
-    from khr3hv import analyzer
+    from khr3hv import hardware as analyzer
 
     for opt, v in (("--v-ref", args.v_ref), ("--v-contact", args.v_contact)):
         # a voltage the ADC can read: its banner's reference is at most 50 V

@@ -547,7 +547,7 @@ def sensor_params(spec: Any, src: str, base_dir: str = ""):
 
     path = preset_file(spec, base_dir)
     if path is not None:
-        from khr3hv.fit import load_sensor_toml
+        from khr3hv.hardware.fit import load_sensor_toml
 
         try:
             return load_sensor_toml(path)

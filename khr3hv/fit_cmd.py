@@ -29,7 +29,7 @@ def register(subparsers) -> None:
 
 
 def handle(args) -> int:
-    from khr3hv import fit
+    from khr3hv.hardware import fit
 
     try:
         check_new(args.out, "preset file")

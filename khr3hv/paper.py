@@ -388,7 +388,7 @@ def fig6f(path: Path, out_dir: Path, runner: Runner) -> dict:
     """Write a synthetic log (seed 1) in the firmware's format into out_dir,
     read it back through the analyzer, and draw it above the same analysis
     of a simulated run (seed 0)."""
-    from khr3hv import analyzer
+    from khr3hv import hardware
 
     log_path = out_dir / "analyzer_log_synthetic.csv"
     walk = walk_log(runner, 1)
@@ -400,12 +400,12 @@ def fig6f(path: Path, out_dir: Path, runner: Runner) -> dict:
     log_path.write_text("\n".join(lines) + "\n", encoding="ascii")
     sim = walk_log(runner, 0)
     npz = out_dir / "sim_trace.npz"
-    analyzer.save_trace(sim, npz)
+    hardware.save_trace(sim, npz)
     items = []
     for p in (log_path, npz):
-        log = analyzer.load(p)
-        items.append((log, analyzer.analyze(log)))
-    analyzer.plot(items, path)
+        log = hardware.load(p)
+        items.append((log, hardware.analyze(log)))
+    hardware.plot(items, path)
     (real, a_real), (_, a_sim) = items
     return {
         "log": a_real.summary(),

@@ -56,7 +56,7 @@ def _rerun_sink(target: str):
 
 
 def handle(args) -> int:
-    from khr3hv import analyzer
+    from khr3hv import hardware as analyzer
 
     if args.duration is not None and not (
         math.isfinite(args.duration) and args.duration > 0

@@ -46,7 +46,7 @@ def _write(path: Path, lines: list[str]) -> None:
 
 
 def static_table() -> list[str]:
-    from khr3hv.fit import model_static
+    from khr3hv.hardware.fit import model_static
     from khr3hv.sensor import SensorParams
 
     rng = np.random.default_rng([SEED, 1])
@@ -64,7 +64,7 @@ def static_table() -> list[str]:
 
 
 def dynamic_series() -> list[str]:
-    from khr3hv.fit import model_dynamic
+    from khr3hv.hardware.fit import model_dynamic
     from khr3hv.sensor import SensorParams
 
     rng = np.random.default_rng([SEED, 2])

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from khr3hv import analyzer
-from khr3hv.episode import CONTACT_FORCE, MIN_AIR_TIME
+from khr3hv import hardware
+from khr3hv.events import CONTACT_FORCE, MIN_AIR_TIME
 
 FIXTURE = Path(__file__).parent / "fixtures" / "analyzer_stream.csv"
 EXAMPLES = Path(__file__).parents[1] / "examples" / "data"
@@ -24,10 +24,10 @@ def _fixture_rows():
 
 def test_fixture_is_the_firmware_format():
     lines, rows = _fixture_rows()
-    assert lines[0].startswith(analyzer.BANNER)
-    assert analyzer.parse_banner(lines[0])["rate_hz"] == 100
-    assert lines[1] == analyzer.HEADER
-    assert len(rows) == 120 and all(analyzer.parse_row(s) for s in lines[2:])
+    assert lines[0].startswith(hardware.BANNER)
+    assert hardware.parse_banner(lines[0])["rate_hz"] == 100
+    assert lines[1] == hardware.HEADER
+    assert len(rows) == 120 and all(hardware.parse_row(s) for s in lines[2:])
 
 
 @pytest.mark.parametrize(
@@ -45,7 +45,7 @@ def test_fixture_is_the_firmware_format():
     ],
 )
 def test_parse_row_rejects(line):
-    assert analyzer.parse_row(line) is None
+    assert hardware.parse_row(line) is None
 
 
 # generous bounds on waits for the other side (a hang guard, not a timing)
@@ -74,7 +74,7 @@ def _play(master, chunks, *, opened, close=True, done=None, delay=0.002):
 
 
 class _Port:
-    """What the test sees of analyzer.record's serial port: `opened` is set
+    """What the test sees of hardware.record's serial port: `opened` is set
     once it is open, `chunks` holds every readline() result so far."""
 
     def __init__(self):
@@ -117,13 +117,13 @@ def test_record_normal_stream(tmp_path, port):
         master, [(s + "\r\n").encode() for s in lines], opened=port.opened, close=False
     )
     out = tmp_path / "rec.csv"
-    stats = analyzer.record(name, out, max_rows=len(rows), timeout=0.1)
+    stats = hardware.record(name, out, max_rows=len(rows), timeout=0.1)
     th.join()
     os.close(master)
     os.close(slave)
     assert stats.rows == len(rows) and stats.malformed == 0
     assert not stats.disconnected and stats.banners[0]["adc_bits"] == 10
-    log = analyzer.load_csv(out)
+    log = hardware.load_csv(out)
     assert np.array_equal(log.counts, np.array(rows)[:, 1:])
     # the fixture crosses the micros() wrap: time still rises at 10 ms
     np.testing.assert_allclose(np.diff(log.t), 0.01, atol=1e-9)
@@ -145,12 +145,12 @@ def test_record_malformed_and_disconnect(tmp_path, port):
         master, chunks, opened=port.opened, done=lambda: b"4294,1" in port.chunks
     )
     out = tmp_path / "rec.csv"
-    stats = analyzer.record(name, out, timeout=0.05, on_row=lambda *a: got.append(a))
+    stats = hardware.record(name, out, timeout=0.05, on_row=lambda *a: got.append(a))
     th.join()
     assert stats.disconnected and "lost" in stats.error
     assert stats.malformed == len(garbage) + 1
     assert stats.rows == 51 == len(got)
-    log = analyzer.load_csv(out)  # data so far kept, file well-formed
+    log = hardware.load_csv(out)  # data so far kept, file well-formed
     assert len(log.t) == 51 and [100, 101] in log.counts.tolist()
     np.testing.assert_allclose(got[0][1], rows[0][1] * 5.0 / 1024)
 
@@ -186,19 +186,19 @@ def test_record_ctrl_c_reports_the_rows_in_the_file(
     monkeypatch.setattr(serial, "Serial", _FakeSerial)
     if where != "reading":
         # Ctrl-C just after the 50th row reached the file
-        row = analyzer.LogWriter.row
+        row = hardware.LogWriter.row
 
         def row_then_interrupt(self, *a):
             row(self, *a)
             if self.rows == 50:
                 raise KeyboardInterrupt
 
-        monkeypatch.setattr(analyzer.LogWriter, "row", row_then_interrupt)
+        monkeypatch.setattr(hardware.LogWriter, "row", row_then_interrupt)
         monkeypatch.setattr(_FakeSerial, "rows", 60)
     out = tmp_path / "rec.csv"
     assert cli.main(["record", "--port", "fake", "--out", str(out)]) == 0
     err = capsys.readouterr().err
-    assert len(analyzer.load_csv(out).t) == 50 == analyzer.count_rows(out)
+    assert len(hardware.load_csv(out).t) == 50 == hardware.count_rows(out)
     assert "stopped" in err
     assert f"50 rows written to {out}; 1 malformed lines skipped" in err, err
 
@@ -206,7 +206,7 @@ def test_record_ctrl_c_reports_the_rows_in_the_file(
 def test_record_port_missing_keeps_no_file(tmp_path):
     out = tmp_path / "rec.csv"
     with pytest.raises(OSError, match="cannot open serial port"):
-        analyzer.record(str(tmp_path / "nope"), out)
+        hardware.record(str(tmp_path / "nope"), out)
     assert not out.exists()
 
 
@@ -214,20 +214,20 @@ def test_writer_never_truncates(tmp_path):
     out = tmp_path / "old.csv"
     out.write_text("precious\n")
     with pytest.raises(FileExistsError, match="already exists"):
-        analyzer.LogWriter(out)
+        hardware.LogWriter(out)
     with pytest.raises(FileExistsError):
-        analyzer.record("/dev/null", out)
+        hardware.record("/dev/null", out)
     assert out.read_text() == "precious\n"
 
 
 def test_writer_flushes_each_line(tmp_path):
     out = tmp_path / "w.csv"
-    w = analyzer.LogWriter(out)
+    w = hardware.LogWriter(out)
     w.comment("khr3hv-analyzer 1")
     w.row(1, 2, 3)
     assert out.read_text().splitlines() == [
         "# khr3hv-analyzer 1",
-        analyzer.HEADER,
+        hardware.HEADER,
         "1,2,3",
     ]
     w.close()
@@ -237,18 +237,18 @@ def test_load_csv_errors(tmp_path):
     p = tmp_path / "bad.csv"
     p.write_text("t_us,adc_l,adc_r\n100,1,1\n50000,1,1\n40000,1,1\n")
     with pytest.raises(ValueError, match="line 4: time does not increase"):
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
     p.write_text("t_us,adc_l,adc_r\n100,1,1\nxx\n")
     with pytest.raises(ValueError, match="line 3: malformed"):
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
     p.write_text("time,a,b\n1,1,1\n")
     with pytest.raises(ValueError, match="header"):
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
 
 
 def _micros(path, times, banner=""):
     rows = "".join(f"{t},100,101\n" for t in times)
-    path.write_text(f"{banner}{analyzer.HEADER}\n{rows}")
+    path.write_text(f"{banner}{hardware.HEADER}\n{rows}")
     return path
 
 
@@ -257,14 +257,14 @@ def test_only_a_real_wrap_is_unwrapped(tmp_path, capsys):
 
     # a wrap with a 0.5 s gap across it (dropped samples) is still one
     top = (1 << 32) - 400_000
-    log = analyzer.load_csv(_micros(tmp_path / "w.csv", [top - 10_000, top, 100_000]))
+    log = hardware.load_csv(_micros(tmp_path / "w.csv", [top - 10_000, top, 100_000]))
     np.testing.assert_allclose(log.t, [0, 0.01, 0.51])
     # a reset from 3.0e9 us to 5 us is not: 500 rows each side
     before = [3_000_000_000 + 10_000 * k for k in range(500)]
     after = [5 + 10_000 * k for k in range(500)]
     p = _micros(tmp_path / "reset.csv", before + after)
     with pytest.raises(ValueError, match=r"line 502: time does not increase: back"):
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
     assert cli.main(["analyze", str(p)]) == 2
     out, err = capsys.readouterr()
     assert "not a micros() wrap" in err and "3004990000 to 5 us" in err
@@ -272,7 +272,7 @@ def test_only_a_real_wrap_is_unwrapped(tmp_path, capsys):
     # nor a jump back that lands far from 0
     near = [(1 << 32) - 20_000, (1 << 32) - 10_000, 3_000_000]
     with pytest.raises(ValueError, match="line 4: time does not increase"):
-        analyzer.load_csv(_micros(tmp_path / "far.csv", near))
+        hardware.load_csv(_micros(tmp_path / "far.csv", near))
 
 
 @pytest.mark.parametrize(
@@ -288,7 +288,7 @@ def test_volts_csv_rejects_non_finite_and_huge(tmp_path, col, value):
     name = ("t_s", "v_l", "v_r")[col]
     rng = "[-1e6, 1e6] s" if col == 0 else "[-50, 50] V"
     with pytest.raises(ValueError) as e:
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
     msg = str(e.value)
     assert msg.startswith(f"v.csv: line 3: {name} = ") and rng in msg, msg
     assert "is out of range: must be a finite number in" in msg
@@ -310,10 +310,10 @@ def test_volts_csv_rejects_non_finite_and_huge(tmp_path, col, value):
 def test_bad_banner_field_is_named(tmp_path, capsys, field, value, allowed):
     from khr3hv import cli
 
-    banner = f"{analyzer.BANNER} 1 rate_hz=100 {field}={value}\n"
+    banner = f"{hardware.BANNER} 1 rate_hz=100 {field}={value}\n"
     p = _micros(tmp_path / "b.csv", [0, 10_000, 20_000], banner)
     with pytest.raises(ValueError) as e:
-        analyzer.load_csv(p)
+        hardware.load_csv(p)
     assert str(e.value) == (
         f"b.csv: line 1: banner {field} = {value} is out of range: must be {allowed}"
     )
@@ -335,10 +335,10 @@ def _trace(period=0.01, dur=4.0, *, steps, v0=0.455, v_stance=0.85, ramp=0.08):
 
 
 def test_events_known_delays():
-    vc, vr = analyzer.contact_threshold(), 0.75
+    vc, vr = hardware.contact_threshold(), 0.75
     steps = [(0.5, 1.0), (2.0, 2.6), (3.3, 3.32)]  # last: too short in the air
     t, v = _trace(steps=steps)
-    f = analyzer.detect_foot(t, v, v_contact=vc, v_ref=vr)
+    f = hardware.detect_foot(t, v, v_contact=vc, v_ref=vr)
     np.testing.assert_allclose(f.steps, [1.0, 2.6])
     # 0.465 + 0.385 (t - land) / 0.08 > 0.75 from t - land > 0.0592: 0.06
     np.testing.assert_allclose(f.delays, [0.06, 0.06], atol=1e-9)
@@ -350,19 +350,25 @@ def test_events_known_delays():
 
 
 def test_events_lift_before_vref_and_min_air():
-    vc = analyzer.contact_threshold()
+    vc = hardware.contact_threshold()
     t = np.arange(0, 2, 0.01)
     v = np.full_like(t, 0.85)
     v[(t >= 0.2) & (t < 0.5)] = 0.45
     v[(t >= 0.5) & (t < 0.6)] = 0.6  # lands, never reaches V_REF, lifts
     v[(t >= 0.6) & (t < 0.6 + MIN_AIR_TIME - 0.01)] = 0.45  # 20 ms: no step
-    f = analyzer.detect_foot(t, v, v_contact=vc, v_ref=0.75)
+    f = hardware.detect_foot(t, v, v_contact=vc, v_ref=0.75)
     np.testing.assert_allclose(f.steps, [0.5])
-    assert np.isnan(f.delays).all()
+    # a bounce does not end the wait for V_REF (khr3hv.events): 0.62 - 0.5
+    np.testing.assert_allclose(f.delays, [0.12], atol=1e-9)
+    # a real lift-off (MIN_AIR_TIME) before V_REF does: no delay
+    v[(t >= 0.6) & (t < 0.6 + MIN_AIR_TIME)] = 0.45
+    f = hardware.detect_foot(t, v, v_contact=vc, v_ref=0.75)
+    np.testing.assert_allclose(f.steps, [0.5, 0.63])
+    assert np.isnan(f.delays[0]) and f.delays[1] == 0.0
     # exactly MIN_AIR_TIME out of contact is a step (as episode's tick count)
     v2 = np.full_like(t, 0.85)
     v2[(t >= 0.2) & (t < 0.2 + MIN_AIR_TIME - 1e-9)] = 0.45
-    f2 = analyzer.detect_foot(t, v2, v_contact=vc, v_ref=0.75)
+    f2 = hardware.detect_foot(t, v2, v_contact=vc, v_ref=0.75)
     np.testing.assert_allclose(f2.steps, [0.23]) and np.testing.assert_allclose(
         f2.delays, [0.0]
     )
@@ -372,7 +378,7 @@ def test_contact_threshold_matches_episode_force():
     from khr3hv.sensor import SensorParams, steady_state
 
     p = SensorParams()
-    vc = analyzer.contact_threshold(p)
+    vc = hardware.contact_threshold(p)
     assert vc == pytest.approx(float(steady_state(p, CONTACT_FORCE)["V_out"]))
     assert float(steady_state(p, 0.0)["V_out"]) < vc
 
@@ -380,35 +386,35 @@ def test_contact_threshold_matches_episode_force():
 def test_analyze_summary_and_bad_thresholds():
     t, vl = _trace(steps=[(0.5, 1.0), (2.0, 2.6)])
     _, vr = _trace(steps=[(1.4, 1.8), (3.0, 3.5)])
-    log = analyzer.Log(t=t, v=np.stack([vl, vr], 1))
-    s = analyzer.analyze(log, v_ref=0.75).summary()
+    log = hardware.Log(t=t, v=np.stack([vl, vr], 1))
+    s = hardware.analyze(log, v_ref=0.75).summary()
     assert s["steps"] == 4 and s["steps_l"] == 2 and s["steps_r"] == 2
     assert s["mean_step_s"] == pytest.approx((3.5 - 1.0) / 3)
     assert s["mean_transit_delay_s"] == pytest.approx(0.06)
     with pytest.raises(ValueError, match="below v_ref"):
-        analyzer.analyze(log, v_contact=0.8, v_ref=0.75)
+        hardware.analyze(log, v_contact=0.8, v_ref=0.75)
 
 
 def test_example_walk_and_fig(tmp_path):
-    log = analyzer.load(EXAMPLES / "analyzer_walk_synthetic.csv")
+    log = hardware.load(EXAMPLES / "analyzer_walk_synthetic.csv")
     assert log.v.shape == (1000, 2) and log.lsb == pytest.approx(5 / 1024)
-    an = analyzer.analyze(log)
+    an = hardware.analyze(log)
     assert an.v_contact[0] == pytest.approx(0.455 + 2 * 5 / 1024, abs=1e-3)
     assert an.summary()["steps"] > 0
-    png = analyzer.plot([(log, an), (log, an)], tmp_path / "f.png")
+    png = hardware.plot([(log, an), (log, an)], tmp_path / "f.png")
     assert png.stat().st_size > 10_000
     with pytest.raises(FileExistsError):
-        analyzer.plot([(log, an)], png)
+        hardware.plot([(log, an)], png)
 
 
 def test_cli_analyze_compare_npz(tmp_path):
     from khr3hv import cli, episode
 
     r = episode.run(episode.EpisodeConfig(duration=3.0), seeds=[0], trace=True)
-    npz = analyzer.save_trace(r, tmp_path / "sim.npz")
+    npz = hardware.save_trace(r, tmp_path / "sim.npz")
     with pytest.raises(FileExistsError):
-        analyzer.save_trace(r, npz)
-    sim = analyzer.load(npz)
+        hardware.save_trace(r, npz)
+    sim = hardware.load(npz)
     np.testing.assert_allclose(sim.v, r.trace["adc_counts"][:, 0] * 5 / 1024)
     assert sim.meta["metrics"]["steps"] == r.metrics["steps"][0]
     out = tmp_path / "a.json"
@@ -435,7 +441,7 @@ def test_compare_with_rrd_recording(tmp_path):
     argv = ["run", "--duration", "2.0", "--terrain", "smooth-soft", "--quiet",
             "--no-plots", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0
-    log = analyzer.load(out / "recording.rrd")
+    log = hardware.load(out / "recording.rrd")
     assert log.v.shape == (200, 2) and log.lsb == pytest.approx(5 / 1024)
     assert np.all(np.diff(log.t) > 0) and "metrics" in log.meta
     rc = cli.main(["analyze", str(EXAMPLES / "analyzer_walk_synthetic.csv"),
@@ -456,21 +462,21 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
     stream = recording.open_stream(path=rrd)
     adc = {"bits": cfg.adc.bits, "full_scale": cfg.adc.full_scale, "period": 0.01}
     log = recording.RerunLog(
-        stream, v_ref=analyzer.default_v_ref(), scenario={"adc": adc}
+        stream, v_ref=hardware.default_v_ref(), scenario={"adc": adc}
     )
     rec = recording.Recorder(adc_lsb=cfg.adc.lsb, log=log)
     r = episode.run(cfg, seeds=[0], trace=True, on_tick=rec)
     rec.finish()
     stream.flush()
     stream.disconnect()
-    npz = analyzer.save_trace(r, tmp_path / "trace.npz")
+    npz = hardware.save_trace(r, tmp_path / "trace.npz")
 
-    from_rrd, from_npz = analyzer.load(rrd), analyzer.load(npz)
+    from_rrd, from_npz = hardware.load(rrd), hardware.load(npz)
     np.testing.assert_array_equal(from_rrd.counts, r.trace["adc_counts"][:, 0])
     np.testing.assert_array_equal(from_rrd.v, from_npz.v)
     np.testing.assert_allclose(from_rrd.t, from_npz.t, atol=1e-12)
     assert from_rrd.counts.max() > 100  # counts, not volts rounded
-    a_rrd, a_npz = analyzer.analyze(from_rrd), analyzer.analyze(from_npz)
+    a_rrd, a_npz = hardware.analyze(from_rrd), hardware.analyze(from_npz)
     s = a_rrd.summary()
     assert s["steps"] >= 1 and s["transit_delays_measured"] >= 1
     assert 0 < s["mean_transit_delay_s"] < 0.5
@@ -544,7 +550,7 @@ def test_analyze_write_failure_removes_what_it_wrote(tmp_path, monkeypatch, caps
         open(path, "xb").close()  # as savefig leaves it
         raise PermissionError(13, "Permission denied", str(path))
 
-    monkeypatch.setattr(analyzer, "plot", denied)
+    monkeypatch.setattr(hardware, "plot", denied)
     argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
     assert cli.main(["analyze", WALK, *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
@@ -570,7 +576,7 @@ def test_analyze_interrupted_while_writing_leaves_nothing(tmp_path, monkeypatch)
         open(path, "xb").close()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(analyzer, "plot", interrupted)
+    monkeypatch.setattr(hardware, "plot", interrupted)
     argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
     assert cli.main(["analyze", WALK, *argv]) == 130
     assert list(tmp_path.iterdir()) == []

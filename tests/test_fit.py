@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from khr3hv import fit
+from khr3hv.hardware import fit
 from khr3hv.sensor import SensorParams, preset
 
 EXAMPLES = Path(__file__).parents[1] / "examples" / "data"

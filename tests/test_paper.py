@@ -64,11 +64,11 @@ def test_half_rate():
 
 
 def test_firmware_rows_are_what_the_analyzer_reads(walk, tmp_path):
-    from khr3hv import analyzer
+    from khr3hv import hardware
 
     p = tmp_path / "log.csv"
     p.write_text("\n".join(paper.firmware_rows(walk, sim=1)) + "\n")
-    log = analyzer.load(p)
+    log = hardware.load(p)
     np.testing.assert_array_equal(log.counts, walk.trace["adc_counts"][:, 1])
 
 
