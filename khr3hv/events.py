@@ -108,6 +108,9 @@ class Detector:
         (m, nsim) or None (all): a run not live counts no step or delay.
         Returns which samples completed a step, (m, nsim, 2)."""
         t = np.asarray(t, float)
+        contact = np.array(contact, bool)  # a copy: the state keeps its last row
+        loaded = np.asarray(loaded, bool)
+        all_live = np.ones(self.nsim, bool)
         out = np.zeros((len(t), self.nsim, 2), bool)
         for k in range(len(t)):
             out[k] = self._sample(
@@ -115,41 +118,47 @@ class Detector:
                 contact[k],
                 loaded[k],
                 None if height is None else height[k],
-                np.ones(self.nsim, bool) if live is None else live[k],
+                all_live if live is None else live[k],
             )
         return out
 
     def _sample(self, t, contact, loaded, z, live) -> np.ndarray:
         air = ~self.was_contact
-        # the air run up to this sample: a real lift-off?
-        real = air & (t - self.t_air >= self.min_air - TIME_EPS)
-        if z is not None:
-            real &= self.z_max - self.z_off >= MIN_LIFT
-        # a real lift-off ends the wait for V_REF; a bounce does not
-        if real.any():
-            self.pending[real] = np.nan
         land = contact & air
-        step = land & real & live[:, None]
-        if land.any() or self.n == 0:
+        land_any = land.any()
+        waiting = ~np.isnan(self.pending)
+        wait_any = waiting.any()
+        step = land  # no landing, no step: skip the tests (most samples)
+        if land_any or (wait_any and (waiting & air).any()):
+            # the air run up to this sample: a real lift-off?
+            real = air & (t - self.t_air >= self.min_air - TIME_EPS)
+            if z is not None:
+                real &= self.z_max - self.z_off >= MIN_LIFT
+            # a real lift-off ends the wait for V_REF; a bounce does not
+            if wait_any and real.any():
+                self.pending[real] = np.nan
+            step = land & real & live[:, None]
+            if step.any():
+                for i, j in zip(*np.nonzero(step), strict=True):
+                    self.touchdowns[i].append(t)
+                    rec = [int(j), t, math.nan]
+                    self.steps[i].append(rec)
+                    self._waiting[i, j] = rec
+                    self.pending[i, j] = t
+            waiting = ~np.isnan(self.pending)
+            wait_any = waiting.any()
+        if land_any or self.n == 0:
             opened = land | contact if self.n == 0 else land
             for i, j in zip(*np.nonzero(opened), strict=True):
                 self.contacts[i][j].append(Contact(t, self.n, bool(step[i, j])))
-        if step.any():
-            for i, j in zip(*np.nonzero(step), strict=True):
-                self.touchdowns[i].append(t)
-                rec = [int(j), t, math.nan]
-                self.steps[i].append(rec)
-                self._waiting[i, j] = rec
-                self.pending[i, j] = t
-        waiting = ~np.isnan(self.pending)
-        if waiting.any():
+        if wait_any:
             cross = waiting & loaded & live[:, None]
             for i, j in zip(*np.nonzero(cross), strict=True):
                 d = t - self.pending[i, j]
                 self.delays[i].append(d)
                 self._waiting.pop((i, j))[2] = d
                 self.pending[i, j] = np.nan
-        lift = ~contact & self.was_contact
+        lift = self.was_contact & ~contact
         if lift.any():
             self.t_air[lift] = t
             if z is not None:
@@ -160,7 +169,7 @@ class Detector:
                     c = self.contacts[i][j][-1]
                     c.t_off, c.i_off = t, self.n
         if z is not None:
-            self.z_max = np.where(~contact, np.maximum(self.z_max, z), self.z_max)
+            np.maximum(self.z_max, z, out=self.z_max, where=~contact)
         self.was_contact = contact
         self.n += 1
         return step
