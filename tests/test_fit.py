@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from _common import EXAMPLE_DATA as EXAMPLES
 
-from khr3hv import fit
+from khr3hv.hardware import fit
 from khr3hv.sensor import SensorParams, preset
 
 
