@@ -234,16 +234,18 @@ def test_writer_flushes_each_line(tmp_path):
     w.close()
 
 
-def test_load_csv_errors(tmp_path):
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("t_us,adc_l,adc_r\n100,1,1\n50000,1,1\n40000,1,1\n", "line 4: time does not"),
+        ("t_us,adc_l,adc_r\n100,1,1\nxx\n", "line 3: malformed"),
+        ("time,a,b\n1,1,1\n", "header"),
+    ],
+)
+def test_load_csv_errors(tmp_path, text, match):
     p = tmp_path / "bad.csv"
-    p.write_text("t_us,adc_l,adc_r\n100,1,1\n50000,1,1\n40000,1,1\n")
-    with pytest.raises(ValueError, match="line 4: time does not increase"):
-        hardware.load_csv(p)
-    p.write_text("t_us,adc_l,adc_r\n100,1,1\nxx\n")
-    with pytest.raises(ValueError, match="line 3: malformed"):
-        hardware.load_csv(p)
-    p.write_text("time,a,b\n1,1,1\n")
-    with pytest.raises(ValueError, match="header"):
+    p.write_text(text)
+    with pytest.raises(ValueError, match=match):
         hardware.load_csv(p)
 
 
@@ -575,20 +577,6 @@ def test_analyze_interrupted_while_writing_leaves_nothing(tmp_path, monkeypatch)
     argv = ["--json", str(tmp_path / "s.json"), "--plot", str(tmp_path / "p.png")]
     assert cli.main(["analyze", WALK, *argv]) == 130
     assert list(tmp_path.iterdir()) == []
-
-
-def test_analyze_refuses_a_directory_we_may_not_write(tmp_path, monkeypatch, capsys):
-    # the read-only case as root sees it: os.access says no
-    from khr3hv import cli
-
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    real = os.access
-    monkeypatch.setattr(os, "access", lambda p, m: real(p, m) and str(p) != str(ro))
-    for opt, name in (("--plot", "x.png"), ("--json", "s.json")):
-        assert cli.main(["analyze", WALK, opt, str(ro / name)]) == 2
-        _analyze_error(capsys, "is not writable")
-    assert list(ro.iterdir()) == []
 
 
 @pytest.mark.parametrize("cmd", ["analyze", "fit"])

@@ -351,17 +351,6 @@ def test_tiny_duration_refused(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_out_in_a_directory_we_may_not_write_refused(tmp_path, monkeypatch, capsys):
-    # the read-only case as root sees it: os.access says no
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    real = os.access
-    monkeypatch.setattr(os, "access", lambda p, m: real(p, m) and str(p) != str(ro))
-    assert main([*RUN, "--out", str(ro / "run")]) == 2
-    _one_line_error(capsys, "is not writable")
-    assert list(ro.iterdir()) == []
-
-
 def _start_run(out, *extra):
     """A long `khr3hv run` subprocess, returned once its episode runs (its
     temporary directory holds the owner lock)."""

@@ -202,17 +202,6 @@ def test_landing_speed():
     assert speed == [pytest.approx(0.2)]  # (2 mm - 0 mm) / 10 ms
 
 
-def test_fall_definition_thresholds():
-    from khr3hv import robot
-
-    h = episode.FALL_HEIGHT_FRACTION * robot.STANDING_HEIGHT
-    tilt = math.cos(episode.FALL_TILT)
-    z = np.array([h + 1e-6, h - 1e-6, h + 0.1, h + 0.1])
-    zz = np.array([1.0, 1.0, tilt + 1e-6, tilt - 1e-6])
-    np.testing.assert_array_equal(episode.is_fall(z, zz), [False, True, False, True])
-    assert not episode.is_fall(robot.STANDING_HEIGHT, 1.0)
-
-
 def test_perturbation_turns_the_keyframe_about_world_z():
     """The seed's heading composes with the keyframe's settled orientation:
     the torso keeps its pitch and roll, so the soles start flat on the

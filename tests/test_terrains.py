@@ -260,18 +260,20 @@ def test_toml(tmp_path):
     assert isinstance(s, T.Flat) and s.stiffness == 1.4e4 and s.plate_mass == 0.5
     assert T.get("smooth-soft") == T.preset("smooth-soft")
 
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ('kind = "rough"\namplitude = = 3\n', "malformed TOML"),
+        ('kind = "rough"\ncorrelation_length = 0.0\n', "correlation_length"),
+        ('kind = "flat"\nstifness = 1e4\n', "stifness.*allowed"),
+        ('kind = "lava"\n', "kind"),
+    ],
+)
+def test_a_bad_terrain_file_is_named(tmp_path, text, match):
     bad = tmp_path / "bad.toml"
-    bad.write_text('kind = "rough"\namplitude = = 3\n')
-    with pytest.raises(ValueError, match="malformed TOML"):
-        T.load_toml(bad)
-    bad.write_text('kind = "rough"\ncorrelation_length = 0.0\n')
-    with pytest.raises(ValueError, match="correlation_length"):
-        T.load_toml(bad)
-    bad.write_text('kind = "flat"\nstifness = 1e4\n')
-    with pytest.raises(ValueError, match="stifness.*allowed"):
-        T.load_toml(bad)
-    bad.write_text('kind = "lava"\n')
-    with pytest.raises(ValueError, match="kind"):
+    bad.write_text(text)
+    with pytest.raises(ValueError, match=match):
         T.load_toml(bad)
 
 
