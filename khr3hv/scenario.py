@@ -1,7 +1,7 @@
 """Scenarios: resolve one (defaults, a TOML file, options) into a checked
 khr3hv.config.ScenarioConfig, and execute it into a run directory (Rerun
 recording, summary.json, plots). The `khr3hv run` command line is
-khr3hv.run_cmd; its scenario options are options() here.
+khr3hv.cli.run; its scenario options are options() here.
 
 A scenario is the default one (smooth-hard, table2, 10 s, seed 0), changed by
 a TOML file and then by command-line options (docs/cli.md has the schema):

@@ -6,20 +6,18 @@ import sys
 
 import pytest
 
-from khr3hv import cli, view_cmd
+from khr3hv import cli
+from khr3hv.cli import view
 
 
 def test_display_problem():
-    assert "no display" in view_cmd.display_problem({}, "linux")
-    assert view_cmd.display_problem({"DISPLAY": ":0"}, "linux") is None
-    assert view_cmd.display_problem({"WAYLAND_DISPLAY": "w"}, "linux") is None
-    assert view_cmd.display_problem({}, "darwin") is None
-    msg = view_cmd.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "egl"}, "linux")
+    assert "no display" in view.display_problem({}, "linux")
+    assert view.display_problem({"DISPLAY": ":0"}, "linux") is None
+    assert view.display_problem({"WAYLAND_DISPLAY": "w"}, "linux") is None
+    assert view.display_problem({}, "darwin") is None
+    msg = view.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "egl"}, "linux")
     assert "MUJOCO_GL=egl" in msg
-    assert (
-        view_cmd.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "glfw"}, "linux")
-        is None
-    )
+    assert view.display_problem({"DISPLAY": ":0", "MUJOCO_GL": "glfw"}, "linux") is None
 
 
 def test_no_display_fails_clearly(monkeypatch, capsys):

@@ -1,6 +1,7 @@
-"""The layout shows the architecture: library modules hold no command line,
-no module imports another's private names, and the imports form no cycle
-(lazy imports inside functions included)."""
+"""The layout shows the architecture: the command line is khr3hv.cli, one
+module per command, and no library module holds any of it; no
+module imports another's private names, and the imports form no cycle (lazy
+imports inside functions included)."""
 
 import ast
 from pathlib import Path
@@ -12,8 +13,14 @@ ROOTS = {
     "khr3hv.controllers": "controllers",
     "khr3hv.terrains": "terrains",
 }
-# the command line: the entry point and one module per command
-CLI = {"khr3hv.cli", "khr3hv.__main__"}
+# the command line: its package and `python -m khr3hv`
+CLI = "khr3hv.cli"
+# the modules of khr3hv/cli/ that are no command
+CLI_SHARED = {"__init__", "__main__", "files"}
+
+
+def _in_cli(m: str) -> bool:
+    return m == CLI or m.startswith(CLI + ".") or m == "khr3hv.__main__"
 
 
 def _modules() -> dict[str, Path]:
@@ -83,7 +90,7 @@ def test_no_import_cycles():
 def test_library_modules_hold_no_command_line():
     mods = _modules()
     for m, f in mods.items():
-        if m in CLI or m.endswith("_cmd"):
+        if _in_cli(m):
             continue
         names = {t for t, _ in _imports(m, f, mods)}
         assert "argparse" not in names, m
@@ -111,17 +118,20 @@ def test_no_private_name_imported_across_modules():
 
 
 def test_one_module_per_command():
-    """`khr3hv CMD` is registered by khr3hv/CMD_cmd.py and by no other."""
+    """`khr3hv CMD` is registered by khr3hv/cli/CMD.py (sweep-plot:
+    sweep_plot.py) and by no other; every other module there is shared."""
     import argparse
     import importlib
 
     from khr3hv import cli
 
     for name in cli.COMMANDS:
+        assert name.startswith(CLI + "."), name
         parser = argparse.ArgumentParser()
         sub = parser.add_subparsers()
         importlib.import_module(name).register(sub)
-        cmd = name.removeprefix("khr3hv.").removesuffix("_cmd").replace("_", "-")
+        cmd = name.removeprefix(CLI + ".").replace("_", "-")
         assert list(sub.choices) == [cmd], name
-    files = {f.stem for f in (REPO / "khr3hv").glob("*_cmd.py")}
-    assert {n.removeprefix("khr3hv.") for n in cli.COMMANDS} == files
+    files = {f.stem for f in (REPO / "khr3hv" / "cli").glob("*.py")} - CLI_SHARED
+    assert {n.removeprefix(CLI + ".") for n in cli.COMMANDS} == files
+    assert list((REPO / "khr3hv").glob("*_cmd.py")) == []

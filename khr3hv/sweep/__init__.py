@@ -7,7 +7,7 @@ episodes run in mujoco.batch.Batch, results in resumable Parquet chunks.
 plan (spec -> points and episodes), execute (chunks in Batches, here or on
 Ray), store (the directory, its lock and Parquet files), summary (per-point
 statistics). docs/sweep.md describes the spec, the outputs and the resume
-rules; the command line is khr3hv.sweep_cmd.
+rules; the command line is khr3hv.cli.sweep.
 """
 
 from khr3hv.sweep.execute import finish, run_chunk, run_sweep

@@ -17,16 +17,16 @@ from pathlib import Path
 
 # modules that provide subcommands
 COMMANDS: tuple[str, ...] = (
-    "khr3hv.sweep_cmd",
-    "khr3hv.sweep_plot_cmd",
-    "khr3hv.run_cmd",
-    "khr3hv.inspect_cmd",
-    "khr3hv.view_cmd",
-    "khr3hv.record_cmd",
-    "khr3hv.analyze_cmd",
-    "khr3hv.fit_cmd",
-    "khr3hv.reproduce_cmd",
-    "khr3hv.list_cmd",
+    "khr3hv.cli.sweep",
+    "khr3hv.cli.sweep_plot",
+    "khr3hv.cli.run",
+    "khr3hv.cli.inspect",
+    "khr3hv.cli.view",
+    "khr3hv.cli.record",
+    "khr3hv.cli.analyze",
+    "khr3hv.cli.fit",
+    "khr3hv.cli.reproduce",
+    "khr3hv.cli.list",
 )
 
 
@@ -224,7 +224,3 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _quiet_stdout()
         return error(args.command, f"cannot write standard output: {e.strerror}")
-
-
-if __name__ == "__main__":
-    sys.exit(main())
