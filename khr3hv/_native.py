@@ -1,18 +1,22 @@
-"""Finds and registers the compiled khr3hv.flexiforce plugin, once."""
+"""Finds and registers the compiled khr3hv.flexiforce plugin, once, on first
+use: importing this module loads no MuJoCo."""
 
 import ctypes
 import functools
 import importlib.machinery
 from pathlib import Path
 
-import mujoco
-
 PLUGIN_NAME = "khr3hv.flexiforce"
+# the sensor preset that is the plugin's own defaults (khr3hv.sensor.PRESETS),
+# named here so that khr3hv.config reads it without MuJoCo
+DEFAULT_PRESET = "a201-khr3hv"
 
 
 @functools.cache
 def plugin_library() -> Path:
     """Load the plugin library into MuJoCo (idempotent); return its path."""
+    import mujoco
+
     here = Path(__file__).parent
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
         path = here / f"_flexiforce{suffix}"

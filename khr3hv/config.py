@@ -26,11 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from khr3hv.cli import did_you_mean
-from khr3hv.fields import ConfigError, Limit, check, field, limit
+from khr3hv._native import DEFAULT_PRESET
+from khr3hv.fields import ConfigError, Limit, check, did_you_mean, field, limit
 from khr3hv.imu import IMUConfig
 from khr3hv.mcu import ADCConfig
-from khr3hv.sensor import DEFAULT_PRESET
 
 SECTIONS = ("terrain", "sensor", "controller", "adc", "imu", "run")
 PADS = ("single", "quad")

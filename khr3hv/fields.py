@@ -8,11 +8,13 @@ give the declarations to the loaders, the command line's help and the docs.
 
 Also here: reading a TOML file with one set of clear errors, and type checks
 (a field whose default is a number, or a tuple of numbers, must be given
-one, and the error names it)."""
+one, and the error names it), and the near-miss hint that errors naming
+an unknown word end with (did_you_mean)."""
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import numbers
 import tomllib
@@ -23,6 +25,12 @@ from typing import Any
 
 class ConfigError(ValueError):
     """A bad configuration field; the message names it and what it may be."""
+
+
+def did_you_mean(word: str, choices) -> str:
+    """ " (did you mean 'x'?)" for a near miss among choices, else ""."""
+    close = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ import socket
 import sys
 import tempfile
 import time
+import warnings
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,17 @@ SECTIONS = ("name", *config.SECTIONS)
 
 # A scenario error is a configuration error: one kind, one message style.
 ScenarioError = config.ConfigError
+
+
+class RunWarning(UserWarning):
+    """A fault execute() ran on through (a viewer that went away, a figure not
+    drawn); `khr3hv run` prints it as `khr3hv run: warning: MESSAGE`."""
+
+
+class RunNote(UserWarning):
+    """What execute() did beyond its output that the user should hear of (an
+    earlier run replaced, a killed run's files removed); `khr3hv run` prints
+    it as `khr3hv run: MESSAGE`."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,8 +152,8 @@ def load_toml(path: str | Path) -> dict:
 
 def resolve(toml: dict | None = None, **values: Any) -> Scenario:
     """A Scenario from TOML tables (load_toml) and options that override them,
-    by options() keyword (terrain, controller, v_ref, duration, seed, ...;
-    vref is v_ref's old spelling --vref). None leaves a field unset."""
+    by options() keyword (terrain, controller, v_ref, duration, seed, ...).
+    None leaves a field unset."""
     toml = dict(toml or {})
     where = f"{toml.pop('_file')}: " if "_file" in toml else ""
     base_dir = toml.pop("_dir", "")
@@ -150,12 +162,10 @@ def resolve(toml: dict | None = None, **values: Any) -> Scenario:
     for key, v in values.items():
         if v is None:
             continue
-        flag = "--vref" if key == "vref" else None
-        key = "v_ref" if key == "vref" else key
         if key not in opts:
             raise TypeError(f"resolve() got an unknown option {key!r}")
         overrides[opts[key].path] = v
-        labels[opts[key].path] = flag or opts[key].flag
+        labels[opts[key].path] = opts[key].flag
     spec = config.load(toml, overrides, labels=labels, where=where, base_dir=base_dir)
     return Scenario(spec=spec, config=spec.episode_config())
 
@@ -322,7 +332,9 @@ def execute(
     progress=None,
 ) -> dict:
     """Run the scenario and write out/ {recording.rrd, summary.json, plots};
-    written to a temporary sibling directory that is renamed into place."""
+    written to a temporary sibling directory that is renamed into place.
+    What it has to tell on the way it warns, as it happens: RunWarning,
+    RunNote."""
     from khr3hv import background, episode, recording
 
     bg = None
@@ -367,20 +379,20 @@ def execute(
         plot_kw = {"v_ref": v_ref, "title": sc.name}
         figures: list[Path] = []
         if bg is not None:
-            figures, warnings = bg.finish(
+            figures, bg_warnings = bg.finish(
                 R.arrays() if plots else None,
                 tmp,
                 plot_kw=plot_kw,
                 flush_timeout=flush_timeout,
             )
-            for w in warnings:
-                print(f"khr3hv run: warning: {w}", file=sys.stderr)
+            for w in bg_warnings:
+                warnings.warn(RunWarning(w), stacklevel=2)
         elif rec is not None:
             # an unreachable viewer must not hang the run; the file is local
             try:
                 rec.flush(timeout_sec=flush_timeout)
             except RuntimeError as e:
-                print(f"khr3hv run: warning: viewer: {e}", file=sys.stderr)
+                warnings.warn(RunWarning(f"viewer: {e}"), stacklevel=2)
             rec.disconnect()
         m = {k: v[0] for k, v in result.metrics.items()}
         summary = {
@@ -411,10 +423,12 @@ def execute(
                 raise ScenarioError(f"output directory {str(out)!r} appeared meanwhile")
             # checked again: it may have changed while the episode ran
             check_replaceable(out)
-            print(
-                f"khr3hv run: --force: replacing the earlier run in {str(out)!r} "
-                f"({', '.join(sorted(p.name for p in out.iterdir()))})",
-                file=sys.stderr,
+            warnings.warn(
+                RunNote(
+                    f"--force: replacing the earlier run in {str(out)!r} "
+                    f"({', '.join(sorted(p.name for p in out.iterdir()))})"
+                ),
+                stacklevel=2,
             )
             old = out.with_name(f".{out.name}.old-{os.getpid()}")
             out.rename(old)
@@ -459,7 +473,8 @@ def _own(tmp: Path) -> int:
 def remove_stale_tmp(out: Path) -> list[Path]:
     """Remove the temporary directories (.NAME.tmp-*) beside out that killed
     runs left: only those whose owner lock is free, so whose run is dead.
-    One without an owner file (being created, or not ours) is left alone."""
+    One without an owner file (being created, or not ours) is left alone.
+    Each one removed is a RunNote."""
     removed = []
     try:
         found = sorted(out.parent.glob(f".{glob.escape(out.name)}.tmp-*"))
@@ -482,9 +497,8 @@ def remove_stale_tmp(out: Path) -> list[Path]:
             shutil.rmtree(d, ignore_errors=True)
             removed.append(d)
             pid = f" (pid {who[0]})" if who else ""
-            print(
-                f"khr3hv run: removed {d.name!r}, left by a killed run{pid}",
-                file=sys.stderr,
+            warnings.warn(
+                RunNote(f"removed {d.name!r}, left by a killed run{pid}"), stacklevel=2
             )
         finally:
             os.close(fd)

@@ -14,12 +14,15 @@ from typing import Protocol
 import mujoco
 
 from khr3hv import robot
+from khr3hv._native import plugin_library
 from khr3hv.paths import ROBOT_DIR
 from khr3hv.sensor import DEFAULT_PRESET, SensorParams, add_flexiforce, preset
 
 SCENE_XML = ROBOT_DIR / "scene.xml"
 ROBOT_XML = ROBOT_DIR / "khr3hv.xml"
 FLOOR_GEOM = "floor"
+# both files name the sensor plugin: registered before anyone loads them
+plugin_library()
 
 
 class Terrain(Protocol):

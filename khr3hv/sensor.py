@@ -16,7 +16,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from khr3hv._native import PLUGIN_NAME, plugin_circuits, plugin_keys, plugin_limits
+from khr3hv._native import (
+    DEFAULT_PRESET,
+    PLUGIN_NAME,
+    plugin_circuits,
+    plugin_keys,
+    plugin_limits,
+)
 
 # Order of the plugin's outputs in sensordata.
 OUTPUTS = ("f_press", "z", "sigma", "R", "V_sensor", "V_out", "saturated")
@@ -183,11 +189,10 @@ class SensorParams:
 
 
 PRESETS: dict[str, SensorParams] = {
-    "a201-khr3hv": SensorParams(),
+    DEFAULT_PRESET: SensorParams(),  # "a201-khr3hv"
     # Same sensor read by Tekscan's inverting amplifier.
     "a201-khr3hv-inverting": SensorParams(circuit="inverting"),
 }
-DEFAULT_PRESET = "a201-khr3hv"
 
 
 def preset(name: str) -> SensorParams:

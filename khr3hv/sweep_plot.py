@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from khr3hv.cli import did_you_mean
 from khr3hv.config import axis_label
+from khr3hv.fields import did_you_mean
 from khr3hv.sweep import MANIFEST, SUMMARY_FILES, SpecError, atomic_write
 
 LABELS = {

@@ -185,17 +185,16 @@ def _check_run_output(out: Path) -> None:
     duration=DURATIONS,
     seed=st.one_of(st.none(), OPTION_TEXT, st.integers(-5, 2**64).map(str)),
     v_ref=st.one_of(st.none(), OPTION_TEXT),
-    flag=st.sampled_from(["--v-ref", "--vref"]),
 )
-def test_run_options(duration, seed, v_ref, flag):
+def test_run_options(duration, seed, v_ref):
     argv = ["run", "--no-rerun", "--no-plots", "--quiet", f"--duration={duration}"]
     names = ["--duration"]
     if seed is not None:
         argv.append(f"--seed={seed}")
         names.append("--seed")
     if v_ref is not None:
-        argv.append(f"{flag}={v_ref}")
-        names += ["--v-ref", "--vref"]
+        argv.append(f"--v-ref={v_ref}")
+        names.append("--v-ref")
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "run"
         if check([*argv, "--out", str(out)], names) is None:

@@ -216,17 +216,19 @@ def test_crash_leaves_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_v_ref_spellings(tmp_path, capsys):
+def test_v_ref_option(tmp_path, capsys):
     argv = ["run", "--no-rerun", "--no-plots", "--quiet", "--duration", "0.1"]
-    for flag in ("--v-ref", "--vref"):
-        out = tmp_path / flag.strip("-")
-        assert main([*argv, flag, "0.7", "--out", str(out)]) == 0
-        s = json.loads((out / "summary.json").read_text())
-        assert s["scenario"]["controller"]["v_ref"] == 0.7
-        capsys.readouterr()
-        # an error names the spelling given
-        assert main([*argv, flag, "7", "--out", str(tmp_path / "x")]) == 2
-        _one_line_error(capsys, f"{flag} = 7.0: must be in (0, 5) V")
+    out = tmp_path / "v-ref"
+    assert main([*argv, "--v-ref", "0.7", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"]["controller"]["v_ref"] == 0.7
+    capsys.readouterr()
+    assert main([*argv, "--v-ref", "7", "--out", str(tmp_path / "x")]) == 2
+    _one_line_error(capsys, "--v-ref = 7.0: must be in (0, 5) V")
+    # --vref, its old spelling, is gone (CHANGELOG.md)
+    with pytest.raises(SystemExit):
+        main([*argv, "--vref", "0.7", "--out", str(tmp_path / "y")])
+    assert "unrecognized arguments: --vref" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -381,7 +383,7 @@ def _start_run(out, *extra):
     import time
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "khr3hv.cli", "run", "--duration", "600", "--quiet"]
+        [sys.executable, "-m", "khr3hv", "run", "--duration", "600", "--quiet"]
         + [*extra, "--out", str(out)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

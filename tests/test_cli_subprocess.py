@@ -81,7 +81,6 @@ def test_toml_scenario(tmp_path):
     [
         (["--duration", "-1"], "--duration"),
         (["--terrain", "lava"], "--terrain"),
-        (["--vref", "7"], "--vref"),
         (["--v-ref", "7"], "--v-ref"),
         (["--controller", "dance"], "--controller"),
     ],
@@ -109,7 +108,7 @@ def test_bad_toml_field_is_named(tmp_path):
         (["sweep-plot", "nowhere"], "khr3hv sweep-plot", "does not exist"),
         (["sweep-plot", "d", "--forse"], "khr3hv sweep-plot", "'--force'"),
         (["inspect", "none.rrd"], "khr3hv inspect", "does not exist"),
-        (["view", "--env", "wlak"], "khr3hv view", "did you mean 'walk'?"),
+        (["view", "--polcy", "x"], "khr3hv view", "did you mean '--policy'?"),
         (["analyze", "none.csv"], "khr3hv analyze", "none.csv"),
         (["analyze", "x.csv", "--vref", "1"], "khr3hv analyze", "--v-ref"),
         (["fit", "none.csv"], "khr3hv fit", "none.csv"),
@@ -125,17 +124,51 @@ def test_every_error_has_the_command_prefix(tmp_path, args, prefix, needle):
     assert "Traceback" not in r.stderr
 
 
+# what a command's help must not wait for: MuJoCo and the sensor plugin, the
+# simulation, the plotting, recording and table libraries
+HEAVY = ("mujoco", "dm_control", "scipy", "matplotlib", "rerun", "pyarrow", "ray")
+HEAVY_OWN = ("khr3hv.sensor", "khr3hv.scene", "khr3hv.episode", "khr3hv.sweep")
+# `python -m khr3hv ARGS` in this interpreter, then the modules it loaded
+HELP = """
+import json, runpy, sys
+sys.argv = ["khr3hv", *sys.argv[1:]]
+try:
+    runpy.run_module("khr3hv", run_name="__main__", alter_sys=True)
+except SystemExit as e:
+    assert e.code in (0, None), e.code
+print(json.dumps(sorted(sys.modules)))
+"""
+
+
+@pytest.mark.parametrize("args", [["--help"], ["--version"], ["run", "--help"]])
+def test_help_needs_no_mujoco(args):
+    """A fresh interpreter: `khr3hv --help` and a command's help import no
+    MuJoCo; the sensor plugin registers when a model is first built."""
+    r = subprocess.run(
+        [sys.executable, "-c", HELP, *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    *shown, loaded = r.stdout.splitlines()
+    assert args == ["--version"] or shown[0].startswith("usage: khr3hv"), shown
+    loaded = json.loads(loaded)
+    heavy = [m for m in loaded if m.split(".")[0] in HEAVY or m.startswith(HEAVY_OWN)]
+    assert "khr3hv.cli.run" in loaded and heavy == [], heavy
+
+
 def test_one_spelling_per_option():
     from khr3hv.cli import build_parser
 
     p = build_parser()
-    # --v-ref in run and analyze; run keeps --vref, its old spelling
+    # --v-ref in run and analyze, --duration in run, record and view; the old
+    # spellings --vref and --time-limit are gone (CHANGELOG.md)
     assert p.parse_args(["run", "--v-ref", "0.7"]).v_ref == 0.7
-    assert p.parse_args(["run", "--vref", "0.7"]).v_ref == 0.7
     assert p.parse_args(["analyze", "x.csv", "--v-ref", "0.7"]).v_ref == 0.7
-    # --duration in run, record and view; view keeps --time-limit
-    for flag in ("--duration", "--time-limit"):
-        assert p.parse_args(["view", "--env", "walk", flag, "2"]).duration == 2.0
+    assert p.parse_args(["view", "--duration", "2"]).duration == 2.0
+    for argv in (["run", "--vref=1"], ["view", "--time-limit=2"]):
+        assert p.parse_known_args(argv)[1] == argv[1:]
     assert p.parse_args(["sweep-plot", "d", "--force"]).force
 
 
@@ -144,7 +177,7 @@ def test_view_suggests_a_terrain(monkeypatch, capsys):
 
     monkeypatch.setenv("DISPLAY", ":0")  # past the display check, no window
     monkeypatch.delenv("MUJOCO_GL", raising=False)
-    assert main(["view", "--env", "walk", "--terrain", "smoth-soft"]) == 2
+    assert main(["view", "--terrain", "smoth-soft"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("khr3hv view: error: --terrain = 'smoth-soft'"), err
     assert "(did you mean 'smooth-soft'?)" in err and "\n" not in err

@@ -25,23 +25,23 @@ def test_no_display_fails_clearly(monkeypatch, capsys):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     monkeypatch.setattr(sys, "platform", "linux")
-    assert cli.main(["view", "--env", "walk"]) == 2
+    assert cli.main(["view"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("khr3hv view: error: no display")
 
 
-def test_env_and_policy_choices(capsys):
-    with pytest.raises(SystemExit):
-        cli.main(["view", "--env", "run"])
-    assert "invalid choice" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli.main(["view"])
+def test_the_removed_options_are_refused(capsys):
+    # --env had one legal value, walk; --time-limit is --duration's old name
+    for argv in (["view", "--env", "walk"], ["view", "--time-limit", "1"]):
+        with pytest.raises(SystemExit):
+            cli.main(argv)
+        assert "unrecognized arguments" in capsys.readouterr().err
 
 
 def test_bad_terrain(monkeypatch, capsys):
     monkeypatch.setenv("DISPLAY", ":0")
     monkeypatch.delenv("MUJOCO_GL", raising=False)
-    assert cli.main(["view", "--env", "walk", "--terrain", "lava"]) == 2
+    assert cli.main(["view", "--terrain", "lava"]) == 2
     assert "terrain" in capsys.readouterr().err
 
 
@@ -55,11 +55,9 @@ def test_unreachable_display_fails_clearly():
         [
             sys.executable,
             "-m",
-            "khr3hv.cli",
+            "khr3hv",
             "view",
-            "--env",
-            "walk",
-            "--time-limit",
+            "--duration",
             "0.1",
         ],
         env=env,

@@ -251,7 +251,7 @@ def test_perturbation_turns_the_keyframe_about_world_z():
 
 
 def test_open_loop_has_no_threshold_but_is_measured_like_table2():
-    """open-loop takes no v_ref (the CLI's --vref refuses it); its transit
+    """open-loop takes no v_ref (the CLI's --v-ref refuses it); its transit
     delay is measured against table2's default V_REF."""
     from khr3hv import controllers
     from khr3hv.scenario import ScenarioError, resolve
@@ -261,4 +261,4 @@ def test_open_loop_has_no_threshold_but_is_measured_like_table2():
     assert episode.metric_v_ref(controllers.OpenLoopConfig()) == 0.75
     assert episode.metric_v_ref(controllers.Table2Config(v_ref=0.7)) == 0.7
     with pytest.raises(ScenarioError, match="no v_ref"):
-        resolve(None, controller="open-loop", vref=0.7)
+        resolve(None, controller="open-loop", v_ref=0.7)

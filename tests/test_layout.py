@@ -1,5 +1,5 @@
 """The layout shows the architecture: the command line is khr3hv.cli, one
-module per command, and no library module holds any of it; no
+module per command, and no library module holds or imports any of it; no
 module imports another's private names, and the imports form no cycle (lazy
 imports inside functions included)."""
 
@@ -94,6 +94,19 @@ def test_library_modules_hold_no_command_line():
             continue
         names = {t for t, _ in _imports(m, f, mods)}
         assert "argparse" not in names, m
+
+
+def test_no_library_module_imports_the_command_line():
+    mods = _modules()
+    bad = []
+    for m, f in mods.items():
+        if _in_cli(m):
+            continue
+        for target, _ in _imports(m, f, mods):
+            owner = _own(target, mods) or ""
+            if owner == CLI or owner.startswith(CLI + "."):
+                bad.append(f"{m} imports {target}")
+    assert bad == []
 
 
 def test_no_private_name_imported_across_modules():

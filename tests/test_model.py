@@ -4,7 +4,6 @@ import mujoco
 import numpy as np
 import pytest
 
-import khr3hv  # noqa: F401  (registers the sensor plugin)
 from khr3hv import robot
 from khr3hv.scene import ROBOT_XML, SCENE_XML
 

@@ -46,7 +46,7 @@ def test_options_override_toml(tmp_path):
     assert sc.name == "smooth-soft-table2-s3"
     assert sc.config.controller_config.n_steps == 3
     assert sc.config.adc.noise == 0.005
-    sc = resolve(d, terrain="non-smooth-hard", duration=1.5, seed=4, vref=0.8)
+    sc = resolve(d, terrain="non-smooth-hard", duration=1.5, seed=4, v_ref=0.8)
     assert sc.name == "non-smooth-hard-table2-s4"
     assert sc.config.duration == 1.5 and sc.seed == 4
     assert sc.config.controller_config.v_ref == 0.8
@@ -122,7 +122,7 @@ def test_bad_toml_field_is_named(tmp_path, text, words):
         ({"duration": 0.0}, ["--duration", "(0, 3600]"]),
         ({"duration": math.inf}, ["--duration"]),
         ({"seed": -2}, ["--seed", "[0, 2147483647]"]),
-        ({"vref": 5.5}, ["--vref", "(0, 5)"]),
+        ({"v_ref": 5.5}, ["--v-ref", "(0, 5)"]),
         ({"sensor": "x"}, ["--sensor"]),
         ({"pads": "two"}, ["--pads"]),
     ],
@@ -155,7 +155,7 @@ def test_parser():
             "2",
             "--seed",
             "3",
-            "--vref",
+            "--v-ref",
             "0.7",
             "--out",
             "o",
@@ -221,3 +221,21 @@ def test_a_heightmap_file_as_a_preset_keeps_its_image(tmp_path, monkeypatch):
     sc = resolve(load_toml(d / "b.toml"))
     t = sc.config.terrain
     assert t.height_scale == 0.5 and t.resolved_path().resolve() == d / "hm.npy"
+
+
+def test_execute_warns_instead_of_printing(tmp_path, capsys):
+    """What execute has to say comes as warnings (`khr3hv run` prints them),
+    not as lines on stderr from the library."""
+    import warnings
+
+    from khr3hv.scenario import RunNote, execute
+
+    sc = resolve(duration=0.05)
+    out = tmp_path / "run"
+    kw = {"rerun": False, "plots": False, "force": True}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing to say on a first run
+        execute(sc, out, **kw)
+    with pytest.warns(RunNote, match="--force: replacing the earlier run in"):
+        execute(sc, out, **kw)
+    assert capsys.readouterr().err == ""

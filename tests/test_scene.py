@@ -4,7 +4,6 @@ import mujoco
 import numpy as np
 import pytest
 
-import khr3hv  # noqa: F401  (registers the sensor plugin)
 from khr3hv import robot, scene, terrains
 from khr3hv.sensor import NOUT, SensorParams, steady_state
 

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-import khr3hv  # noqa: F401  (registers the plugin)
 from khr3hv import sensor
 
 G = 9.81

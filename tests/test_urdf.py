@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 import yourdfpy
 
-import khr3hv  # noqa: F401  (registers the sensor plugin)
 from khr3hv import robot
 from khr3hv.scene import ROBOT_XML
 from khr3hv.urdf import export_urdf

@@ -7,9 +7,8 @@ import json
 import math
 import numbers
 
-from khr3hv.cli import check_input, check_new, error, write_all
-from khr3hv.config import sensor_params
-from khr3hv.sensor import DEFAULT_PRESET
+from khr3hv.cli import error
+from khr3hv.cli.files import check_input, check_new, write_all
 
 
 def register(subparsers) -> None:
@@ -38,6 +37,8 @@ def register(subparsers) -> None:
 
 def handle(args) -> int:
     from khr3hv import analyzer
+    from khr3hv.config import sensor_params
+    from khr3hv.sensor import DEFAULT_PRESET
 
     for opt, v in (("--v-ref", args.v_ref), ("--v-contact", args.v_contact)):
         # a voltage the ADC can read: its banner's reference is at most 50 V

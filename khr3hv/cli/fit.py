@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from khr3hv.cli import check_input, check_new, did_you_mean, error, write_all
-from khr3hv.config import sensor_params
-from khr3hv.sensor import DEFAULT_PRESET
+from khr3hv.cli import error
+from khr3hv.cli.files import check_input, check_new, write_all
+from khr3hv.fields import did_you_mean
 
 
 def register(subparsers) -> None:
@@ -30,6 +30,8 @@ def register(subparsers) -> None:
 
 def handle(args) -> int:
     from khr3hv import fit
+    from khr3hv.config import sensor_params
+    from khr3hv.sensor import DEFAULT_PRESET
 
     try:
         check_new(args.out, "preset file")

@@ -8,10 +8,10 @@ import json
 from pathlib import Path
 
 from khr3hv.cli import error
-from khr3hv.rrd import RecordingError, summarize
 
 
 def handle(args: argparse.Namespace) -> int:
+    from khr3hv.rrd import RecordingError, summarize
     from khr3hv.scenario import format_table
 
     try:
@@ -46,7 +46,7 @@ def handle(args: argparse.Namespace) -> int:
         durations = " ".join(f"{x:.3g}" for x in d) + " s" if d else "-"
         print(format_table(s, (("step durations", durations),)))
     if args.plots:
-        from khr3hv.cli import cannot_write
+        from khr3hv.cli.files import cannot_write
         from khr3hv.episode import metric_v_ref
         from khr3hv.plots import plot_run
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 import sys
 
-from khr3hv.cli import check_new, did_you_mean, error
+from khr3hv.cli import error
+from khr3hv.cli.files import check_new
+from khr3hv.fields import did_you_mean
 
 
 def register(subparsers) -> None:

@@ -9,7 +9,8 @@ import sys
 import time
 from pathlib import Path
 
-from khr3hv.cli import cannot_write, error
+from khr3hv.cli import error
+from khr3hv.cli.files import cannot_write
 
 # what a finished reproduction holds: only such a directory is replaced
 OUTPUTS = ("report.md", "analyzer_log_synthetic.csv", "sim_trace.npz")

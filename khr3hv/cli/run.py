@@ -4,16 +4,20 @@ khr3hv.scenario (resolve a scenario, execute it into a run directory)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
+import warnings
 from pathlib import Path
 
-from khr3hv.background import OutputError
-from khr3hv.cli import cannot_write, error
+from khr3hv.cli import error
+from khr3hv.cli.files import cannot_write
 from khr3hv.interrupts import Interrupts
 from khr3hv.progress import run_progress
 from khr3hv.scenario import (
     URL_SCHEMES,
+    RunNote,
+    RunWarning,
     Scenario,
     ScenarioError,
     check_out_path,
@@ -44,8 +48,6 @@ def handle(args: argparse.Namespace) -> int:
     try:
         toml = load_toml(args.scenario) if args.scenario else None
         values = {k: getattr(args, k) for k in options()}
-        if args.v_ref_flag == "--vref":  # named as typed in an error
-            values["vref"] = values.pop("v_ref")
         sc = resolve(toml, **values)
         if args.no_rerun and (args.spawn or args.connect):
             raise ScenarioError("--no-rerun conflicts with --spawn / --connect")
@@ -83,18 +85,42 @@ def handle(args: argparse.Namespace) -> int:
     return code
 
 
+@contextlib.contextmanager
+def _printed():
+    """execute's RunWarning and RunNote printed as they come, one line each
+    (other warnings shown as before)."""
+    with warnings.catch_warnings():
+        other = warnings.showwarning
+
+        def show(message, category, *rest, **kw):
+            if issubclass(category, RunWarning):
+                print(f"khr3hv run: warning: {message}", file=sys.stderr)
+            elif issubclass(category, RunNote):
+                print(f"khr3hv run: {message}", file=sys.stderr)
+            else:
+                other(message, category, *rest, **kw)
+
+        for category in (RunWarning, RunNote):
+            warnings.simplefilter("always", category)
+        warnings.showwarning = show
+        yield
+
+
 def _execute(args, sc: Scenario, out: Path, prog) -> int:
+    from khr3hv.background import OutputError
+
     try:
-        s = execute(
-            sc,
-            out,
-            rerun=not args.no_rerun,
-            spawn=args.spawn,
-            connect=args.connect,
-            plots=not args.no_plots,
-            force=args.force,
-            progress=prog,
-        )
+        with _printed():
+            s = execute(
+                sc,
+                out,
+                rerun=not args.no_rerun,
+                spawn=args.spawn,
+                connect=args.connect,
+                plots=not args.no_plots,
+                force=args.force,
+                progress=prog,
+            )
     except (ScenarioError, OutputError) as e:
         return error("run", str(e))
     except OSError as e:  # execute removed its temporary directory
@@ -121,14 +147,6 @@ def _typed(kind: type, flag: str):
     return conv
 
 
-class _Spelled(argparse.Action):
-    """Store --v-ref's value, and which spelling was given."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        setattr(namespace, self.dest, values)
-        namespace.v_ref_flag = option_string
-
-
 def register(sub) -> None:
     p = sub.add_parser(
         "run",
@@ -143,15 +161,6 @@ def register(sub) -> None:
         if o.kind is bool:
             p.add_argument(
                 o.flag, dest=key, action=argparse.BooleanOptionalAction, help=o.help
-            )
-        elif key == "v_ref":
-            p.add_argument(
-                o.flag,
-                "--vref",  # the old spelling
-                dest=key,
-                type=_typed(float, o.flag),
-                action=_Spelled,
-                help=f"{o.help} (also --vref)",
             )
         else:
             p.add_argument(o.flag, dest=key, type=_typed(o.kind, o.flag), help=o.help)
@@ -170,4 +179,4 @@ def register(sub) -> None:
     p.add_argument("--no-rerun", action="store_true", help="no Rerun recording")
     p.add_argument("--no-plots", action="store_true", help="no plot images")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=handle, v_ref_flag=None)
+    p.set_defaults(func=handle)

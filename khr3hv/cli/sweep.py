@@ -7,8 +7,8 @@ import signal
 import sys
 from pathlib import Path
 
-from khr3hv import sweep
-from khr3hv.cli import cannot_write, error
+from khr3hv.cli import error
+from khr3hv.cli.files import cannot_write
 from khr3hv.interrupts import Interrupts
 
 
@@ -64,6 +64,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _sweep(args) -> int:
+    from khr3hv import sweep
+
     if args.threads < 0:
         return error(
             "sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)"

@@ -3,8 +3,8 @@
 
 from __future__ import annotations
 
-from khr3hv import sweep
-from khr3hv.cli import cannot_write, error
+from khr3hv.cli import error
+from khr3hv.cli.files import cannot_write
 
 
 def register(subparsers) -> None:
@@ -28,6 +28,7 @@ def register(subparsers) -> None:
 
 
 def handle(args) -> int:
+    from khr3hv import sweep
     from khr3hv.sweep_plot import plot
 
     metrics = [m.strip() for m in args.metrics.split(",") if m.strip()]

@@ -1,4 +1,4 @@
-"""`khr3hv view --env walk`: dm_control's interactive viewer on a khr3hv.envs
+"""`khr3hv view`: dm_control's interactive viewer on the khr3hv.envs walk
 environment, driven by a controller (default `table2`) or random actions."""
 
 from __future__ import annotations
@@ -10,8 +10,6 @@ import sys
 from khr3hv.cli import error
 from khr3hv.config import EpisodeConfig
 
-ENV_NAMES = ("walk",)  # khr3hv.envs.ENV_NAMES, without importing dm_control
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -19,7 +17,6 @@ def register(subparsers) -> None:
         help="open dm_control's viewer on an environment (needs a display)",
         description=__doc__,
     )
-    p.add_argument("--env", required=True, choices=ENV_NAMES, help="environment")
     p.add_argument(
         "--terrain",
         default=EpisodeConfig.terrain,  # run's ground
@@ -32,12 +29,7 @@ def register(subparsers) -> None:
         help="who acts: a controller (`khr3hv list`; table2) or random",
     )
     p.add_argument(
-        "--duration",
-        "--time-limit",  # the old spelling
-        dest="duration",
-        type=float,
-        default=10.0,
-        help="episode length [s] (10; also --time-limit)",
+        "--duration", type=float, default=10.0, help="episode length [s] (10)"
     )
     p.set_defaults(func=handler)
 
@@ -81,7 +73,7 @@ def handler(args: argparse.Namespace) -> int:
 
     try:
         env = envs.load(
-            args.env, terrain=args.terrain, seed=args.seed, duration=args.duration
+            "walk", terrain=args.terrain, seed=args.seed, duration=args.duration
         )
     except ValueError as e:
         return error("view", str(e))

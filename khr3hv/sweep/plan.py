@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from khr3hv import config
-from khr3hv.cli import did_you_mean
-from khr3hv.fields import number
+from khr3hv.fields import did_you_mean, number
 
 FORMAT = 3
 TOP_KEYS = ("episodes_per_point", "chunk_size", "base", "grid", "random")
