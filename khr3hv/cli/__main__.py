@@ -1,5 +1,5 @@
-"""`python -m khr3hv.cli`, as `python -m khr3hv` (the spelling of earlier
-versions, where khr3hv.cli was one module)."""
+"""`python -m khr3hv.cli`, kept from when khr3hv.cli was one module: the same
+as `python -m khr3hv`."""
 
 import sys
 
