@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 import sys
 
-from khr3hv.cli import check_new, did_you_mean, error
+from khr3hv.cli import error
+from khr3hv.cli.files import check_new
+from khr3hv.fields import did_you_mean
 
 
 def register(subparsers) -> None:
@@ -56,7 +58,7 @@ def _rerun_sink(target: str):
 
 
 def handle(args) -> int:
-    from khr3hv import hardware as analyzer
+    from khr3hv import hardware
 
     if args.duration is not None and not (
         math.isfinite(args.duration) and args.duration > 0
@@ -70,9 +72,9 @@ def handle(args) -> int:
             "(Ctrl-C to stop)",
             file=sys.stderr,
         )
-        stats = analyzer.RecordStats()
+        stats = hardware.RecordStats()
         try:
-            analyzer.record(
+            hardware.record(
                 args.port,
                 args.out,
                 baud=args.baud,
@@ -88,7 +90,7 @@ def handle(args) -> int:
                 rec.flush()
         # the file is the truth: an interrupt can fall between a row's write
         # and its count
-        stats.rows = analyzer.count_rows(args.out)
+        stats.rows = hardware.count_rows(args.out)
     except (OSError, ValueError) as e:
         return error("record", str(e))
     print(

@@ -7,9 +7,8 @@ import json
 import math
 import numbers
 
-from khr3hv.cli import check_input, check_new, error, write_all
-from khr3hv.config import sensor_params
-from khr3hv.sensor import DEFAULT_PRESET
+from khr3hv.cli import error
+from khr3hv.cli.files import check_input, check_new, write_all
 
 
 def register(subparsers) -> None:
@@ -17,7 +16,7 @@ def register(subparsers) -> None:
         "analyze",
         help="contact events, transit delays and step timing of a sensor log",
         description="Detect each foot's contacts in an analyzer CSV, a simulation "
-        "trace (.npz from khr3hv.analyzer.save_trace) or recording (.rrd), measure "
+        "trace (.npz from khr3hv.hardware.save_trace) or recording (.rrd), measure "
         "transit delays and step timing as the simulation summary does, and draw "
         "the Fig. 6f style plot.",
     )
@@ -37,7 +36,9 @@ def register(subparsers) -> None:
 
 
 def handle(args) -> int:
-    from khr3hv import hardware as analyzer
+    from khr3hv import hardware
+    from khr3hv.config import sensor_params
+    from khr3hv.sensor import DEFAULT_PRESET
 
     for opt, v in (("--v-ref", args.v_ref), ("--v-contact", args.v_contact)):
         # a voltage the ADC can read: its banner's reference is at most 50 V
@@ -52,8 +53,8 @@ def handle(args) -> int:
         items = []
         for path in [args.log] + ([args.compare] if args.compare else []):
             check_input(path, "log", "sensor log CSV")
-            log = analyzer.load(path)
-            an = analyzer.analyze(
+            log = hardware.load(path)
+            an = hardware.analyze(
                 log, v_contact=args.v_contact, v_ref=args.v_ref, params=params
             )
             items.append((log, an))
@@ -97,7 +98,7 @@ def handle(args) -> int:
     if args.json:
         writers.append((args.json, write_json))
     if args.plot:
-        writers.append((args.plot, lambda: analyzer.plot(items, args.plot)))
+        writers.append((args.plot, lambda: hardware.plot(items, args.plot)))
     failed = write_all(writers, "analyze")
     if failed is not None:
         return failed
