@@ -514,14 +514,14 @@ def load_npz(path: str | os.PathLike) -> Log:
 
 
 def load_rrd(path: str | os.PathLike) -> Log:
-    """A simulation's recording.rrd, read with khr3hv.rrd (read_frame,
+    """A simulation's recording.rrd, read with khr3hv.recording.read (read_frame,
     arrays): the ADC reading (logged in volts) as counts and volts, the
     true V_out and f_press and the run's ground-truth metrics in meta."""
-    from khr3hv import rrd
+    from khr3hv.recording import read
 
     try:
-        a, scenario = rrd.arrays(rrd.read_frame(path))
-    except rrd.RecordingError as e:
+        a, scenario = read.arrays(read.read_frame(path))
+    except read.RecordingError as e:
         raise ValueError(f"{Path(path).name}: {e}") from None
     adc = scenario.get("adc", {})
     bits = int(adc.get("bits", ADC_BITS))
@@ -531,7 +531,7 @@ def load_rrd(path: str | os.PathLike) -> Log:
     t = np.asarray(a["time"], float)
     meta = {"v_out_true": a["V_out"], "f_press": a["f_press"]}
     try:
-        m = rrd.metrics(a, v_ref=scenario["_v_ref"], period=adc["period"])
+        m = read.metrics(a, v_ref=scenario["_v_ref"], period=adc["period"])
         meta["metrics"] = {
             k: m[k] for k in ("steps", "mean_step_s", "mean_transit_delay_s")
         }

@@ -5,7 +5,7 @@ Importing Rerun and matplotlib, the log's static geometry, each tick's
 contact forces and drawing the figures cost about as much as a 10 s
 simulation itself; in child processes they use the other core instead of
 the simulation's. The simulation's process only buffers each tick
-(recording.Recorder) and hands the batches to a thread that sends them on.
+(ticks.Recorder) and hands the batches to a thread that sends them on.
 
 Two children, each forked with this process's imports (MuJoCo, numpy, the
 plugin): `recording` writes the Rerun log; `figures` imports matplotlib
@@ -63,8 +63,8 @@ class Background:
         self.log: _LogProxy | None = None
 
     def open(self, *, stream: dict[str, Any], log: dict[str, Any]) -> None:
-        """Open the recording: recording.open_stream(**stream) and a
-        recording.RerunLog(rec, **log) over it, in the recording child."""
+        """Open the recording: recording.log.open_stream(**stream) and a
+        recording.log.RerunLog(rec, **log) over it, in the recording child."""
         w = self._workers["recording"]
         w.put(("open", stream, log))
         self.log = _LogProxy(w)
@@ -161,7 +161,7 @@ class _Worker:
 
 
 class _LogProxy:
-    """recording.RerunLog's calls, sent to the recording child."""
+    """recording.log.RerunLog's calls, sent to the recording child."""
 
     def __init__(self, worker: _Worker):
         self._worker = worker
@@ -187,7 +187,7 @@ def _serve(conn, figures: bool) -> None:
     error: BaseException | None = None
     rec = log = None
     try:  # the imports, while the parent builds the model
-        from khr3hv import recording
+        from khr3hv.recording.log import RerunLog, open_stream
 
         if figures:
             from khr3hv import plots
@@ -207,8 +207,8 @@ def _serve(conn, figures: bool) -> None:
             continue  # reported at finish
         try:
             if msg[0] == "open":
-                rec = recording.open_stream(**msg[1])
-                log = recording.RerunLog(rec, **msg[2])
+                rec = open_stream(**msg[1])
+                log = RerunLog(rec, **msg[2])
             else:
                 getattr(log, msg[1])(*msg[2])
         except BaseException as e:

@@ -385,7 +385,7 @@ def run(
 
 class Metrics:
     """Ground-truth bookkeeping per control tick, vectorised over sims (also
-    what khr3hv.rrd rebuilds a recording's metrics with)."""
+    what khr3hv.recording.read rebuilds a recording's metrics with)."""
 
     def __init__(self, nsim: int, v_ref: float, period: float):
         self.nsim, self.v_ref, self.period = nsim, v_ref, period

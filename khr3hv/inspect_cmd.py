@@ -1,5 +1,5 @@
 """`khr3hv inspect RECORDING.rrd`: rebuild a run's summary from the logged
-data alone (khr3hv.rrd) and redraw plots."""
+data alone (khr3hv.recording.read) and redraw plots."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from khr3hv.cli import error
-from khr3hv.rrd import RecordingError, summarize
+from khr3hv.recording import RecordingError, summarize
 
 
 def handle(args: argparse.Namespace) -> int:

@@ -1,5 +1,5 @@
 """Matplotlib figures of one run, from the per-tick arrays of
-recording.Recorder (or the same arrays read back by `khr3hv inspect`)."""
+ticks.Recorder (or the same arrays read back by `khr3hv inspect`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 
 FILES = ("feet.png", "legs_x.png")
 SIDES = ("left", "right")
-# the per-tick arrays (recording.Recorder.arrays) the figures draw
+# the per-tick arrays (ticks.Recorder.arrays) the figures draw
 PLOTTED = ("time", "f_press", "V_out", "adc", "z", "foot_x")
 # figure margins (fractions of the figure): tight_layout's choice for these
 # labels, with room for a tick label two digits wider

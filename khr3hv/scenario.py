@@ -323,7 +323,8 @@ def execute(
 ) -> dict:
     """Run the scenario and write out/ {recording.rrd, summary.json, plots};
     written to a temporary sibling directory that is renamed into place."""
-    from khr3hv import background, episode, recording
+    from khr3hv import background, episode, ticks
+    from khr3hv.recording.log import RerunLog, open_stream
 
     bg = None
     if (rerun or plots) and background.available():
@@ -352,9 +353,9 @@ def execute(
                 bg.open(stream=stream, log=log_kw)
                 log = bg.log
             else:
-                rec = recording.open_stream(**stream)
-                log = recording.RerunLog(rec, **log_kw)
-        R = recording.Recorder(
+                rec = open_stream(**stream)
+                log = RerunLog(rec, **log_kw)
+        R = ticks.Recorder(
             pads=sc.config.pads, adc_lsb=sc.config.adc.lsb, log=log, progress=progress
         )
         t0 = time.perf_counter()

@@ -449,7 +449,7 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
     the trace, directly and through `analyze --compare`."""
     import json
 
-    from khr3hv import cli, episode, recording
+    from khr3hv import cli, episode, recording, ticks
 
     cfg = episode.EpisodeConfig(duration=3.5, terrain="smooth-soft")
     rrd = tmp_path / "recording.rrd"
@@ -458,7 +458,7 @@ def test_rrd_gives_the_analysis_of_the_runs_own_adc_trace(tmp_path):
     log = recording.RerunLog(
         stream, v_ref=analyzer.default_v_ref(), scenario={"adc": adc}
     )
-    rec = recording.Recorder(adc_lsb=cfg.adc.lsb, log=log)
+    rec = ticks.Recorder(adc_lsb=cfg.adc.lsb, log=log)
     r = episode.run(cfg, seeds=[0], trace=True, on_tick=rec)
     rec.finish()
     stream.flush()

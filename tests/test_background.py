@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from khr3hv import background, rrd
+from khr3hv import background, recording
 
 RUN = ["run", "--duration", "1", "--terrain", "non-smooth-hard", "--balance", "imu"]
 
@@ -40,7 +40,9 @@ def test_children_write_what_the_run_writes_itself(tmp_path):
     for s in (sa, sb):
         del s["wall_time_s"]
     assert sa == sb
-    (ma, xa, _), (mb, xb, _) = (rrd.summarize(d / "recording.rrd") for d in (a, b))
+    (ma, xa, _), (mb, xb, _) = (
+        recording.summarize(d / "recording.rrd") for d in (a, b)
+    )
     assert ma == mb
     assert xa.keys() == xb.keys()
     for k in xa:

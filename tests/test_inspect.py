@@ -41,7 +41,7 @@ KEYS = (
 
 
 def test_round_trip_matches_summary(run_dir):
-    from khr3hv.rrd import summarize
+    from khr3hv.recording import summarize
 
     s, a, scenario = summarize(run_dir / "recording.rrd")
     ref = json.loads((run_dir / "summary.json").read_text())
@@ -142,7 +142,7 @@ def test_recording_holds_scene_and_series(run_dir):
 def test_round_trip_of_a_fall(tmp_path):
     """Lifting a foot with almost no weight shift topples the robot: fall
     time, steps and distance at the fall come back from the recording too."""
-    from khr3hv.rrd import summarize
+    from khr3hv.recording import summarize
 
     toml = tmp_path / "fall.toml"
     toml.write_text(

@@ -88,9 +88,9 @@ def test_run_and_list_commands_name_the_plugin(site, tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["scenario"]["controller"]["name"] == "reflex" and s["error"] is None
     # the plugin's own state is in the recording, one series per number
-    from khr3hv import rrd
+    from khr3hv import recording
 
-    df = rrd.read_frame(out / "recording.rrd")
+    df = recording.read_frame(out / "recording.rrd")
     for k in ("reflex_left", "reflex_right"):
         v = df[f"/controller/{k}:Scalars:scalars"].dropna()
         assert len(v) >= 90 and all(0 <= x[0] <= 0.004 for x in v)

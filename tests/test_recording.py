@@ -1,16 +1,17 @@
-"""Recorder buffers and the Rerun geometry: shapes, values against the
+"""ticks.Recorder buffers and the Rerun geometry: shapes, values against the
 episode's own trace, geoms per body, height-field mesh."""
 
 import numpy as np
 import pytest
 
-from khr3hv import episode, recording, robot, scene, terrains
+from khr3hv import episode, recording, robot, scene, terrains, ticks
+from khr3hv.recording import geometry
 
 
 @pytest.fixture(scope="module")
 def traced():
     cfg = episode.EpisodeConfig(duration=0.5)
-    rec = recording.Recorder(adc_lsb=cfg.adc.lsb)
+    rec = ticks.Recorder(adc_lsb=cfg.adc.lsb)
     r = episode.run(cfg, trace=True, on_tick=rec)
     rec.finish()
     return r, rec
@@ -68,7 +69,7 @@ def test_geoms_by_body_robot():
 def test_hfield_mesh():
     m = scene.build_model(terrain=terrains.get("non-smooth-soft"))
     assert m.nhfield == 1
-    v, tri = recording._hfield_mesh(m, 0)
+    v, tri = geometry._hfield_mesh(m, 0)
     nrow, ncol = int(m.hfield_nrow[0]), int(m.hfield_ncol[0])
     assert v.shape == (nrow * ncol, 3)
     assert tri.shape == (2 * (nrow - 1) * (ncol - 1), 3)
@@ -131,7 +132,7 @@ class _Sink:
 def test_contact_arrows_carry_the_robots_weight():
     cfg = episode.EpisodeConfig(duration=0.5)
     sink = _Sink()
-    rec = recording.Recorder(adc_lsb=cfg.adc.lsb, log=sink)
+    rec = ticks.Recorder(adc_lsb=cfg.adc.lsb, log=sink)
     episode.run(cfg, on_tick=rec)
     rec.finish()
     assert len(sink.ticks) == 50

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-SIDES = ("left", "right")
+from khr3hv.recording import entities as E
 
 
 class RecordingError(ValueError):
@@ -97,14 +97,14 @@ def read_frame(path: str | Path):
         client = srv.client()
         ds = client.get_dataset("runs")
         try:
-            df = ds.reader(index="sim_time")
+            df = ds.reader(index=E.TIMELINE)
             # the 3-D scene is not needed for the metrics: leave its columns out
-            keep = [n for n in df.schema().names if not n.startswith("/world")]
+            keep = [n for n in df.schema().names if not n.startswith(f"/{E.WORLD}")]
             return df.select(*[col(n) for n in keep]).to_pandas()
         except Exception as e:  # the reader's errors have no common type
             reason = "; ".join(why) or str(e).strip().splitlines()[0][:160]
-            if "Index 'sim_time' does not exist" in reason:
-                reason = "no sim_time timeline"
+            if f"Index '{E.TIMELINE}' does not exist" in reason:
+                reason = f"no {E.TIMELINE} timeline"
             raise RecordingError(
                 f"recording {str(path)!r} cannot be read ({reason}): {_INCOMPLETE}"
             ) from None
@@ -112,17 +112,22 @@ def read_frame(path: str | Path):
         srv.shutdown()
 
 
+def _name(entity: str, comp: str = "Scalars:scalars") -> str:
+    """The reader's column of an entity's component."""
+    return f"/{entity}:{comp}"
+
+
 def _col(df, entity: str, comp: str = "Scalars:scalars"):
-    name = f"/{entity}:{comp}"
+    name = _name(entity, comp)
     if name not in df.columns:
         raise RecordingError(f"recording has no {entity!r} ({name}): {_INCOMPLETE}")
     return df[name]
 
 
 def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
-    """Per-tick arrays (as recording.Recorder.arrays names them), and the
+    """Per-tick arrays (as ticks.Recorder.arrays names them), and the
     scenario, from a recording's frame."""
-    sc_col = _col(df, "scenario", "TextDocument:text")
+    sc_col = _col(df, E.SCENARIO, "TextDocument:text")
     try:
         scenario = json.loads(next(v for v in sc_col if v is not None)[0])
         period = float(scenario["adc"]["period"])
@@ -135,12 +140,12 @@ def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
             f"recording's scenario has adc.period = {period!r}: {_INCOMPLETE}"
         )
     # ticks: rows where the per-tick series are present
-    ref = _col(df, "torso/pos")
+    ref = _col(df, E.TORSO_POS)
     rows = ref.notna().to_numpy()
     if not rows.any():
         raise RecordingError(f"recording holds no ticks: {_INCOMPLETE}")
     tick = df[rows]
-    ns = tick["sim_time"].to_numpy().astype("timedelta64[ns]").astype(np.int64)
+    ns = tick[E.TIMELINE].to_numpy().astype("timedelta64[ns]").astype(np.int64)
     k = np.rint(ns * 1e-9 / period).astype(np.int64)
     order = np.argsort(k)
     tick, k = tick.iloc[order], k[order]
@@ -149,16 +154,16 @@ def arrays(df) -> tuple[dict[str, np.ndarray], dict]:
         return np.array([np.asarray(v, np.float64) for v in _col(rows_df, entity)])
 
     a: dict[str, np.ndarray] = {"k": k, "time": k * period}
-    for q in ("f_press", "z", "V_out", "adc", "foot_z"):
-        a[q] = np.stack([stack(f"feet/{s}/{q}")[:, 0] for s in SIDES], 1)
-    a["foot_x"] = np.stack([stack(f"legs/x/{s}")[:, 0] for s in SIDES], 1)
-    a["torso_pos"] = stack("torso/pos")
-    a["torso_zaxis"] = stack("torso/zaxis")
-    for q in ("phase", "stance", "steps"):
-        a[q] = stack(f"controller/{q}")[:, 0]
-    fin = _col(df, "episode/final_torso_pos").dropna()
+    for q in E.FOOT_SERIES:
+        a[q] = np.stack([stack(E.foot(s, q))[:, 0] for s in E.SIDES], 1)
+    a["foot_x"] = np.stack([stack(E.leg_x(s))[:, 0] for s in E.SIDES], 1)
+    a["torso_pos"] = stack(E.TORSO_POS)
+    a["torso_zaxis"] = stack(E.TORSO_ZAXIS)
+    for q in E.CONTROLLER_STATE:
+        a[q] = stack(E.controller(q))[:, 0]
+    fin = _col(df, E.FINAL_TORSO_POS).dropna()
     a["final_torso_pos"] = np.asarray(fin.iloc[-1], np.float64) if len(fin) else None
-    vcol = "/feet/v_ref:Scalars:scalars"
+    vcol = _name(E.V_REF)
     v = df[vcol].dropna() if vcol in df.columns else []
     scenario["_v_ref"] = float(v.iloc[0][0]) if len(v) else math.nan
     return a, scenario
