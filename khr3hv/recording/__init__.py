@@ -3,8 +3,8 @@ model's static `geometry` and the viewer's `layout`), read back by `read`
 (`khr3hv inspect`, the analyzer), at the entity paths of `entities`.
 
 Rerun is imported only by the functions that write or read a recording.
-The writer's importers (scenario, background) import `log` itself: `read`
-rebuilds summaries with khr3hv.scenario.
+scenario and background import `log` itself, not the package: `read`
+builds its summary with khr3hv.scenario, and the package would close a cycle.
 """
 
 from khr3hv.recording.geometry import geoms_by_body
