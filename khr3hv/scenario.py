@@ -330,7 +330,8 @@ def execute(
     written to a temporary sibling directory that is renamed into place.
     What it has to tell on the way it warns, as it happens: RunWarning,
     RunNote."""
-    from khr3hv import background, episode, recording
+    from khr3hv import background, episode, ticks
+    from khr3hv.recording.log import RerunLog, open_stream
 
     bg = None
     if (rerun or plots) and background.available():
@@ -359,9 +360,9 @@ def execute(
                 bg.open(stream=stream, log=log_kw)
                 log = bg.log
             else:
-                rec = recording.open_stream(**stream)
-                log = recording.RerunLog(rec, **log_kw)
-        R = recording.Recorder(
+                rec = open_stream(**stream)
+                log = RerunLog(rec, **log_kw)
+        R = ticks.Recorder(
             pads=sc.config.pads, adc_lsb=sc.config.adc.lsb, log=log, progress=progress
         )
         t0 = time.perf_counter()
