@@ -274,19 +274,26 @@ def analyzer_csv(draw):
 )
 def test_analyze_csv(case, v_ref, v_contact):
     text, names = case
+    options = {"--v-ref": (v_ref, "v_ref"), "--v-contact": (v_contact, "v_contact")}
+    s = _json_of("analyze", "log.csv", text, names, options)
+    assert s is None or finite(s, allow_nan=True), s
+
+
+def _json_of(cmd: str, name: str, text: str, names: list, options: dict):
+    """`khr3hv CMD FILE --json OUT` and the options given (flag -> (value or
+    None: left out, what else an error may name than the flag)) on text
+    written to FILE; what it wrote to OUT, or None where it refused."""
     with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "log.csv"
+        path = Path(d) / name
         path.write_text(text, encoding="utf-8")
-        argv = ["analyze", str(path), "--json", str(Path(d) / "a.json")]
-        if v_ref is not None:
-            argv.append(f"--v-ref={v_ref}")
-            names = [*names, "--v-ref", "v_ref"]
-        if v_contact is not None:
-            argv.append(f"--v-contact={v_contact}")
-            names = [*names, "--v-contact", "v_contact"]
+        argv = [cmd, str(path), "--json", str(Path(d) / "out.json")]
+        for flag, (v, *also) in options.items():
+            if v is not None:
+                argv.append(f"{flag}={v}")
+                names = [*names, flag, *also]
         if check(argv, names) is None:
-            s = json.loads((Path(d) / "a.json").read_text())
-            assert finite(s, allow_nan=True), s
+            return json.loads((Path(d) / "out.json").read_text())
+    return None
 
 
 # -- fit --------------------------------------------------------------------
@@ -304,7 +311,7 @@ def fit_csv(draw):
         if draw(st.integers(0, 9)) == 0:
             row[draw(st.integers(0, len(row) - 1))] = draw(ROW_NUMBERS)
         lines.append(",".join(map(str, row)))
-    names = [*header.split(","), "line", "row", "points", "field"]
+    names = [*header.split(","), "line", "row", "points", "is out of range"]
     return "\n".join(lines) + "\n", names
 
 
@@ -312,16 +319,8 @@ def fit_csv(draw):
 @given(case=fit_csv(), free=st.one_of(st.none(), st.sampled_from(["r0", "x", ""])))
 def test_fit_csv(case, free):
     text, names = case
-    with tempfile.TemporaryDirectory() as d:
-        path = Path(d) / "data.csv"
-        path.write_text(text, encoding="utf-8")
-        argv = ["fit", str(path), "--json", str(Path(d) / "f.json")]
-        if free is not None:
-            argv.append(f"--free={free}")
-            names = [*names, "--free"]
-        if check(argv, names) is None:
-            s = json.loads((Path(d) / "f.json").read_text())
-            assert finite(s["values"]), s
+    s = _json_of("fit", "data.csv", text, names, {"--free": (free,)})
+    assert s is None or finite(s["values"]), s
 
 
 # -- inputs the generated cases found, now named in their errors -------------

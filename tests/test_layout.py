@@ -131,20 +131,25 @@ def test_no_private_name_imported_across_modules():
 
 
 def test_one_module_per_command():
-    """`khr3hv CMD` is registered by khr3hv/cli/CMD.py (sweep-plot:
-    sweep_plot.py) and by no other; every other module there is shared."""
+    """`khr3hv CMD` is khr3hv/cli/CMD.py (sweep-plot: sweep_plot.py), which
+    declares its help and arguments and handles it; every other module there
+    is shared."""
     import argparse
     import importlib
 
     from khr3hv import cli
 
+    parser = cli.build_parser()
     for name in cli.COMMANDS:
         assert name.startswith(CLI + "."), name
-        parser = argparse.ArgumentParser()
-        sub = parser.add_subparsers()
-        importlib.import_module(name).register(sub)
-        cmd = name.removeprefix(CLI + ".").replace("_", "-")
-        assert list(sub.choices) == [cmd], name
+        mod = importlib.import_module(name)
+        assert mod.HELP and mod.DESCRIPTION and callable(mod.handle), name
+        p = argparse.ArgumentParser()
+        mod.register(p)  # adds arguments only: no subcommands, no handler
+        assert p.get_default("func") is None, name
+        cmd = parser.commands[cli.command_name(name)]
+        assert cmd.get_default("func") is mod.handle, name
+    assert sorted(parser.commands) == sorted(map(cli.command_name, cli.COMMANDS))
     files = {f.stem for f in (REPO / "khr3hv" / "cli").glob("*.py")} - CLI_SHARED
     assert {n.removeprefix(CLI + ".") for n in cli.COMMANDS} == files
     assert list((REPO / "khr3hv").glob("*_cmd.py")) == []

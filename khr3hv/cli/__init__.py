@@ -1,6 +1,7 @@
 """The `khr3hv` command: each subcommand lives in its own module here
-(khr3hv.cli.run, ...), which adds itself to the parser with
-`register(subparsers)` and keeps heavy imports inside its handler so that
+(khr3hv.cli.run, ...), which declares its HELP and DESCRIPTION, adds its
+arguments with `register(parser)`, runs in `handle(args)` (an exit status)
+and keeps heavy imports inside its handler so that
 `khr3hv --help` stays fast (it imports no MuJoCo). What the commands check of
 their files is khr3hv.cli.files.
 
@@ -59,6 +60,11 @@ class Parser(argparse.ArgumentParser):
         self.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
 
 
+def command_name(module: str) -> str:
+    """`khr3hv CMD`'s name for its module: khr3hv.cli.sweep_plot -> sweep-plot."""
+    return module.rpartition(".")[2].replace("_", "-")
+
+
 def build_parser() -> Parser:
     import khr3hv
 
@@ -69,7 +75,12 @@ def build_parser() -> Parser:
     parser.add_argument("--version", action="version", version=khr3hv.__version__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
-        importlib.import_module(name).register(sub)
+        cmd = importlib.import_module(name)
+        p = sub.add_parser(
+            command_name(name), help=cmd.HELP, description=cmd.DESCRIPTION
+        )
+        cmd.register(p)
+        p.set_defaults(func=cmd.handle)
     parser.commands = sub.choices  # name -> its parser, for its errors
     return parser
 

@@ -10,16 +10,17 @@ import numbers
 from khr3hv.cli import error
 from khr3hv.cli.files import check_input, check_new, write_all
 
+HELP = "contact events, transit delays and step timing of a sensor log"
+DESCRIPTION = (
+    "Detect each foot's contacts in an analyzer CSV, a simulation "
+    "trace (.npz from khr3hv.hardware.save_trace) or recording (.rrd), measure "
+    "transit delays and step timing as the simulation summary does, and draw "
+    "the Fig. 6f style plot."
+)
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "analyze",
-        help="contact events, transit delays and step timing of a sensor log",
-        description="Detect each foot's contacts in an analyzer CSV, a simulation "
-        "trace (.npz from khr3hv.hardware.save_trace) or recording (.rrd), measure "
-        "transit delays and step timing as the simulation summary does, and draw "
-        "the Fig. 6f style plot.",
-    )
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("log", help="FILE.csv, FILE.npz or FILE.rrd")
     p.add_argument("--compare", metavar="LOG", help="a second log (e.g. simulated)")
     p.add_argument("--sensor", default=None, help="sensor preset name or .toml")
@@ -32,7 +33,6 @@ def register(subparsers) -> None:
     )
     p.add_argument("--plot", metavar="PNG", help="write the plot here (new file)")
     p.add_argument("--json", metavar="FILE", help="write the summary here (new file)")
-    p.set_defaults(func=handle)
 
 
 def handle(args) -> int:

@@ -10,22 +10,22 @@ from khr3hv.cli import error
 from khr3hv.cli.files import check_input, check_new, write_all
 from khr3hv.fields import did_you_mean
 
+HELP = "fit the sensor model to force/voltage data, write a preset"
+DESCRIPTION = (
+    "Least-squares fit of the sensor model. force_n,v_out (static "
+    "table) fits r0, pi, kn; t_s,force_n,v_out (time series) also ms, bs. ks, "
+    "geometry and circuit stay fixed (not identifiable from V_out alone)."
+)
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "fit",
-        help="fit the sensor model to force/voltage data, write a preset",
-        description="Least-squares fit of the sensor model. force_n,v_out (static "
-        "table) fits r0, pi, kn; t_s,force_n,v_out (time series) also ms, bs. ks, "
-        "geometry and circuit stay fixed (not identifiable from V_out alone).",
-    )
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("data", help="CSV: force_n,v_out or t_s,force_n,v_out")
     p.add_argument("--sensor", default=None, help="base preset name or .toml")
     p.add_argument("--free", help="comma-separated fields to fit (default by data)")
     p.add_argument("--out", metavar="TOML", help="write the fitted preset (new file)")
     p.add_argument("--plot", metavar="PNG", help="data against model (new file)")
     p.add_argument("--json", metavar="FILE", help="write the results (new file)")
-    p.set_defaults(func=handle)
 
 
 def handle(args) -> int:

@@ -61,15 +61,16 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        "inspect",
-        help="rebuild a run's summary from its recording.rrd",
-        description="Read a khr3hv recording with Rerun's reader and recompute "
-        "steps, step durations, transit delays and the fall from the logged data.",
-    )
+HELP = "rebuild a run's summary from its recording.rrd"
+DESCRIPTION = (
+    "Read a khr3hv recording with Rerun's reader and recompute "
+    "steps, step durations, transit delays and the fall from the logged data."
+)
+
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("recording", help="recording.rrd written by `khr3hv run`")
     p.add_argument("--plots", metavar="DIR", help="redraw the plots into DIR")
     p.add_argument("--force", action="store_true", help="overwrite plots in DIR")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.set_defaults(func=handle)

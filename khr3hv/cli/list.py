@@ -50,14 +50,15 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        "list",
-        help="the controllers and terrains installed, and from which package",
-        description="List the controllers, terrain kinds and presets that "
-        "scenarios, sweeps and the walk environment can name: the built-ins "
-        "and those other packages declare in the entry-point groups "
-        "khr3hv.controllers and khr3hv.terrains. Exits 2 if a plugin could "
-        "not be loaded.",
-    )
-    p.set_defaults(func=handle)
+HELP = "the controllers and terrains installed, and from which package"
+DESCRIPTION = (
+    "List the controllers, terrain kinds and presets that "
+    "scenarios, sweeps and the walk environment can name: the built-ins "
+    "and those other packages declare in the entry-point groups "
+    "khr3hv.controllers and khr3hv.terrains. Exits 2 if a plugin could "
+    "not be loaded."
+)
+
+
+def register(p) -> None:
+    """The command takes no arguments."""

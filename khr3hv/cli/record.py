@@ -10,15 +10,16 @@ from khr3hv.cli import error
 from khr3hv.cli.files import check_new
 from khr3hv.fields import did_you_mean
 
+HELP = "record the Arduino analyzer's serial stream to a new CSV"
+DESCRIPTION = (
+    "Read firmware/analyzer's CSV stream from a serial port into "
+    "a new file (flushed per line, never overwritten). Malformed lines are "
+    "counted and skipped; a vanished port ends the recording, keeping the data."
+)
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "record",
-        help="record the Arduino analyzer's serial stream to a new CSV",
-        description="Read firmware/analyzer's CSV stream from a serial port into "
-        "a new file (flushed per line, never overwritten). Malformed lines are "
-        "counted and skipped; a vanished port ends the recording, keeping the data.",
-    )
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyACM0")
     p.add_argument("--baud", type=int, default=115200, help="default 115200")
     p.add_argument("--out", required=True, help="new CSV file to write")
@@ -29,7 +30,6 @@ def register(subparsers) -> None:
         help="stream V_L, V_R live into Rerun: 'spawn' (open a viewer), "
         "'connect' (a running viewer) or a new FILE.rrd",
     )
-    p.set_defaults(func=handle)
 
 
 def _rerun_sink(target: str):

@@ -16,14 +16,16 @@ from khr3hv.cli.files import cannot_write
 OUTPUTS = ("report.md", "analyzer_log_synthetic.csv", "sim_trace.npz")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "reproduce",
-        help="the paper's figures and claims, simulated (about 12 min; --quick 1)",
-        description="Simulate the paper's Figs. 3, 4, 5 and 6(f), the fall rate "
-        "against roughness, and write DIR/report.md: every claim of the paper "
-        "beside the value measured here.",
-    )
+HELP = "the paper's figures and claims, simulated (about 12 min; --quick 1)"
+DESCRIPTION = (
+    "Simulate the paper's Figs. 3, 4, 5 and 6(f), the fall rate "
+    "against roughness, and write DIR/report.md: every claim of the paper "
+    "beside the value measured here."
+)
+
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument(
         "--out", metavar="DIR", help="output directory (default runs/paper[-quick])"
     )
@@ -46,7 +48,6 @@ def register(subparsers) -> None:
         help="also compare this installed controller (`khr3hv list`) in the fall "
         "rate against roughness; repeatable",
     )
-    p.set_defaults(func=handle)
 
 
 def _check_out(out: Path, force: bool) -> None:

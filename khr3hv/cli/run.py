@@ -147,14 +147,16 @@ def _typed(kind: type, flag: str):
     return conv
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        "run",
-        help="run a scenario: Rerun recording, summary.json and plots",
-        description="Run one episode (default: smooth-hard, table2, 10 s, seed 0) "
-        "and write runs/<terrain>-<controller>[-imu]-s<seed>/ (recording.rrd, "
-        "summary.json, plots). Options override the scenario TOML.",
-    )
+HELP = "run a scenario: Rerun recording, summary.json and plots"
+DESCRIPTION = (
+    "Run one episode (default: smooth-hard, table2, 10 s, seed 0) "
+    "and write runs/<terrain>-<controller>[-imu]-s<seed>/ (recording.rrd, "
+    "summary.json, plots). Options override the scenario TOML."
+)
+
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("scenario", nargs="?", help="scenario TOML file")
     # one option per scenario field it sets (khr3hv.scenario.options)
     for key, o in options().items():
@@ -179,4 +181,3 @@ def register(sub) -> None:
     p.add_argument("--no-rerun", action="store_true", help="no Rerun recording")
     p.add_argument("--no-plots", action="store_true", help="no plot images")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.set_defaults(func=handle)

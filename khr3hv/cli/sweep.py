@@ -11,14 +11,15 @@ from khr3hv.cli import error
 from khr3hv.cli.files import cannot_write
 from khr3hv.interrupts import Interrupts
 
+HELP = "run a grid/random sweep of episodes into Parquet (resumable)"
+DESCRIPTION = (
+    "Run the episodes of a sweep spec (docs/sweep.md) into DIR; "
+    "rerunning the same command resumes a killed sweep."
+)
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="run a grid/random sweep of episodes into Parquet (resumable)",
-        description="Run the episodes of a sweep spec (docs/sweep.md) into DIR; "
-        "rerunning the same command resumes a killed sweep.",
-    )
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument("spec", help="sweep spec (.toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="results directory")
     p.add_argument(
@@ -34,10 +35,9 @@ def register(subparsers) -> None:
         help="Ray cluster address (default: start a local instance)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cmd_sweep)
 
 
-def _cmd_sweep(args) -> int:
+def handle(args) -> int:
     # the exit code comes from the signal, wherever it landed (stop.signum)
     with Interrupts() as stop:
         try:

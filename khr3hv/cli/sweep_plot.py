@@ -6,13 +6,12 @@ from __future__ import annotations
 from khr3hv.cli import error
 from khr3hv.cli.files import cannot_write
 
+HELP = "heatmaps of a sweep's summary (success rate, speed, ...)"
+DESCRIPTION = "Draw heatmaps of DIR/summary.parquet into DIR/plots."
 
-def register(subparsers) -> None:
-    q = subparsers.add_parser(
-        "sweep-plot",
-        help="heatmaps of a sweep's summary (success rate, speed, ...)",
-        description="Draw heatmaps of DIR/summary.parquet into DIR/plots.",
-    )
+
+def register(q) -> None:
+    """Add the command's arguments to its parser, q."""
     q.add_argument("dir", metavar="DIR")
     q.add_argument("--x", default=None, help="swept field on the x axis")
     q.add_argument("--y", default=None, help="swept field on the y axis")
@@ -24,7 +23,6 @@ def register(subparsers) -> None:
     q.add_argument(
         "--force", action="store_true", help="replace existing plots in DIR/plots"
     )
-    q.set_defaults(func=handle)
 
 
 def handle(args) -> int:

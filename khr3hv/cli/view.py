@@ -10,13 +10,12 @@ import sys
 from khr3hv.cli import error
 from khr3hv.config import EpisodeConfig
 
+HELP = "open dm_control's viewer on an environment (needs a display)"
+DESCRIPTION = __doc__
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "view",
-        help="open dm_control's viewer on an environment (needs a display)",
-        description=__doc__,
-    )
+
+def register(p) -> None:
+    """Add the command's arguments to its parser, p."""
     p.add_argument(
         "--terrain",
         default=EpisodeConfig.terrain,  # run's ground
@@ -31,7 +30,6 @@ def register(subparsers) -> None:
     p.add_argument(
         "--duration", type=float, default=10.0, help="episode length [s] (10)"
     )
-    p.set_defaults(func=handler)
 
 
 def display_problem(environ=None, platform: str | None = None) -> str | None:
@@ -55,7 +53,7 @@ def display_problem(environ=None, platform: str | None = None) -> str | None:
     return None
 
 
-def handler(args: argparse.Namespace) -> int:
+def handle(args: argparse.Namespace) -> int:
     problem = display_problem()
     if problem:
         print(f"khr3hv view: error: {problem}", file=sys.stderr)

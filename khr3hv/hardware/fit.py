@@ -348,10 +348,15 @@ def fit(
     Jn = J / norms
     try:
         cov_n = np.linalg.inv(Jn.T @ Jn)
-        cov = cov_n / np.outer(norms, norms) * s2
-        se = np.sqrt(np.clip(np.diag(cov), 0, None))
-        d = np.sqrt(np.clip(np.diag(cov_n), 1e-300, None))
-        corr = cov_n / np.outer(d, d)
+        # a nearly singular fit overflows here: its spread is inf, its
+        # correlations unknown (nan), never a warning
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            cov = cov_n / np.outer(norms, norms) * s2
+            se = np.sqrt(np.clip(np.diag(cov), 0, None))
+            d = np.sqrt(np.clip(np.diag(cov_n), 1e-300, None))
+            corr = cov_n / np.outer(d, d)
+        corr = np.where(np.isfinite(corr), np.clip(corr, -1, 1), np.nan)
+        se = np.where(np.isnan(se), np.inf, se)
     except np.linalg.LinAlgError:
         se = np.full(p, np.inf)
         corr = np.full((p, p), np.nan)

@@ -34,8 +34,7 @@ def block_model(params):
     """A light block on a rigid floor with the sensor's site under it."""
     import mujoco
 
-    import khr3hv  # noqa: F401  (registers the plugin)
-    from khr3hv import sensor
+    from khr3hv import sensor  # registers the plugin
 
     spec = mujoco.MjSpec()
     spec.option.timestep = 1e-3
