@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import functools
 
-import mujoco
 import numpy as np
 
 from khr3hv import robot
@@ -83,6 +82,8 @@ def foot_height(params: np.ndarray, col: int) -> np.ndarray:
 
 @functools.cache
 def _com_model():
+    import mujoco
+
     from khr3hv import scene  # the scene builder imports no controller
 
     m = scene.build_model()
@@ -93,6 +94,8 @@ def com_in_sole(params: np.ndarray, bend: float, side: str = "left") -> np.ndarr
     """The robot's centre of mass [m] in `side`'s sole frame (origin on the
     ankle roll axis, x forward, y to the left) for one posture (NPARAM,),
     from the model's kinematics: where the weight is if that sole is flat."""
+    import mujoco
+
     m, d = _com_model()
     d.qpos[:] = m.key("stable").qpos
     q = targets(np.asarray(params, float)[None], bend)[0]

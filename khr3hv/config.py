@@ -193,19 +193,21 @@ def episode_fields(obj: Any) -> dict:
 
 def section_classes(section: str) -> list[tuple[str, type]]:
     """(name, dataclass) of each class whose fields a section's table takes:
-    one per terrain kind and per controller, else one."""
-    from khr3hv import controllers, sensor, terrains
-
+    one per terrain kind and per controller, else one. Imports only what
+    the section needs (`khr3hv run --help` reads the controller's)."""
     if section == "terrain":
+        from khr3hv import terrains
+
         return sorted(terrains.kinds().items())
     if section == "controller":
+        from khr3hv import controllers
+
         return [(n, controllers.config_class(n)) for n in controllers.names()]
-    one = {
-        "sensor": sensor.SensorParams,
-        "adc": ADCConfig,
-        "imu": IMUConfig,
-        "run": RunConfig,
-    }
+    if section == "sensor":
+        from khr3hv import sensor
+
+        return [(section, sensor.SensorParams)]
+    one = {"adc": ADCConfig, "imu": IMUConfig, "run": RunConfig}
     if section not in one:
         raise KeyError(section)
     return [(section, one[section])]

@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 from xml.etree import ElementTree
 
-import mujoco
 import numpy as np
 
 from khr3hv.paths import ROBOT_DIR
+
+if TYPE_CHECKING:  # MuJoCo is imported where a model is used: not for --help
+    import mujoco
 
 SIDES = ("left", "right")
 ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "elbow")
@@ -204,6 +207,8 @@ def ctrl_vector(pose: Mapping[str, float], model: mujoco.MjModel | None = None):
 def reset(model: mujoco.MjModel, data: mujoco.MjData, keyframe: str = "stable"):
     """Reset data to a keyframe (qpos, ctrl, sensor plugin state) and run
     mj_forward."""
+    import mujoco
+
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, keyframe)
     if key < 0:
         raise ValueError(f"no keyframe {keyframe!r}; allowed: {KEYFRAMES}")

@@ -203,7 +203,7 @@ def test_fitted_sensor_toml_is_used(tmp_path):
     with pytest.raises(ScenarioError, match="--sensor"):
         resolve(sensor=str(tmp_path / "absent.toml"))
     (tmp_path / "bad.toml").write_text("[sensor]\npi = -1\n")
-    with pytest.raises(ScenarioError, match="'pi'"):
+    with pytest.raises(ScenarioError, match="pi = -1 is out of range"):
         resolve(sensor=str(tmp_path / "bad.toml"))
 
 
