@@ -223,7 +223,9 @@ class Sequencer(abc.ABC):
 
     def __init__(self, *, nsim: int, config: GaitConfig):
         if nsim < 1:
-            raise ValueError(f"nsim = {nsim!r}: must be >= 1")
+            raise ValueError(
+                f"nsim = {nsim!r} is out of range: must be an integer >= 1"
+            )
         if self.sensed and self.touched is None:
             raise TypeError(f"{type(self).__name__} is sensed but defines no touched()")
         self.nsim = nsim

@@ -102,7 +102,7 @@ def check_ticks(duration: float, period: float, name: str = "duration") -> None:
     n = round(duration / period)
     if n < 1 or abs(n * period - duration) > 1e-9:
         raise ConfigError(
-            f"{name} = {duration!r}: must be a whole number of control "
+            f"{name} = {duration!r} is out of range: must be a whole number of control "
             f"periods (adc period {period:g} s), e.g. {max(n, 1) * period:g}"
         )
 
@@ -241,12 +241,17 @@ def field_limit(path: str) -> Limit | None:
 
 def fields_markdown() -> str:
     """Every configurable field, a table per section, as docs/fields.md shows
-    them: generated from the declarations. Where a section has one class per
+    them: generated from the declarations of the package's own classes (an
+    installed plugin's are not the package's). Where a section has one class per
     terrain kind or controller, the fields they all declare alike come first,
     then each class's own."""
-    out = []
+    out = ["## Fields that name something", "", *_named_fields(), ""]
     for section in SECTIONS:
-        classes = [(n, c) for n, c in section_classes(section) if fields.limits(c)]
+        classes = [
+            (n, c)
+            for n, c in section_classes(section)
+            if fields.limits(c) and c.__module__.startswith("khr3hv.")  # no plugin
+        ]
         common = set.intersection(*(set(fields.limits(c).items()) for _, c in classes))
         shared = {n for n, _ in common} - {"base_dir"}
         if len(classes) > 1 and shared:
@@ -263,6 +268,38 @@ def fields_markdown() -> str:
                 head = f"## `[{section}]`"
             out += [head, "", fields.markdown_table(cls, own), ""]
     return "\n".join(out)
+
+
+def _named_fields() -> list[str]:
+    """The table of the fields that name a preset, a kind, a controller or a
+    pad layout: the package's own choices (plugins add theirs)."""
+    from khr3hv import controllers, sensor, terrains
+
+    def own(names, cls_of):
+        return [n for n in names if cls_of(n).__module__.startswith("khr3hv.")]
+
+    kinds = own(sorted(terrains.kinds()), terrains.kinds().get)
+    ctls = own(controllers.names(), controllers.config_class)
+    rows = [
+        (
+            "terrain",
+            "preset",
+            "smooth-hard",
+            f"a .toml file or one of {terrains.names()}",
+        ),
+        ("terrain", "kind", "", f"instead of a preset, one of {kinds}"),
+        (
+            "sensor",
+            "preset",
+            DEFAULT_PRESET,
+            f"a .toml file or one of {sorted(sensor.PRESETS)}",
+        ),
+        ("sensor", "pads", "single", f"one of {list(PADS)}"),
+        ("controller", "name", DEFAULT_CONTROLLER, f"one of {ctls}"),
+    ]
+    lines = ["| field | default | allowed |", "|---|---|---|"]
+    lines += [f"| `[{s}] {f}` | {d or '-'} | {a} |" for s, f, d, a in rows]
+    return lines
 
 
 _OF = {"terrain": "kind", "controller": "controller"}

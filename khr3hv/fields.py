@@ -56,17 +56,19 @@ class Limit:
             return "true or false"
         if self.kind is str:
             return f"one of {list(self.choices)}"
-        if self.kind is int:
-            if self.hi is None:
+        if self.kind is int and not (self.lo_open or self.hi_open):
+            if self.lo is not None and self.hi is None:
                 return f"an integer >= {self.lo}"
-            return f"an integer in [{self.lo}, {self.hi}]"
+            if self.lo is not None:
+                return f"an integer in [{self.lo}, {self.hi}]"
         left = "(" if self.lo_open or self.lo is None else "["
         right = ")" if self.hi_open or self.hi is None else "]"
         low = "-inf" if self.lo is None else f"{self.lo:g}"
         top = (
             "inf" if self.hi is None else "pi" if self.hi == math.pi else f"{self.hi:g}"
         )
-        return f"in {left}{low}, {top}{right} {self.unit}".rstrip()
+        words = f"in {left}{low}, {top}{right} {self.unit}".rstrip()
+        return f"an integer {words}" if self.kind is int else words
 
     def allows(self, value: Any) -> bool:
         """Whether value is of this kind and in range (no conversion)."""
@@ -87,18 +89,17 @@ class Limit:
             if value not in self.choices:
                 raise bad
             return value
-        if self.kind is int:
-            if not isinstance(value, numbers.Integral) or isinstance(value, bool):
-                raise bad
-            if value < self.lo or (self.hi is not None and value > self.hi):
-                raise bad
-            return int(value)
+        if self.kind is int and not (
+            isinstance(value, numbers.Integral) and not isinstance(value, bool)
+        ):
+            raise bad
         if not number(value):
             raise bad
-        v = float(value)
+        v = int(value) if self.kind is int else float(value)
         lo_ok = self.lo is None or (self.lo < v if self.lo_open else self.lo <= v)
         hi_ok = self.hi is None or (v < self.hi if self.hi_open else v <= self.hi)
-        if not (math.isfinite(v) and lo_ok and hi_ok):
+        finite = self.kind is int or math.isfinite(v)  # an int may pass 1e308
+        if not (finite and lo_ok and hi_ok):
             raise bad
         return v
 
@@ -167,6 +168,11 @@ class Text(Limit):
         return value
 
     check = convert
+
+
+def compact(x: float) -> str:
+    """A number as a message shows it: 1e6 for 1e+06, 0.5 for 0.5."""
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
 
 
 def out_of_range(name: str, value: Any, words: str) -> ConfigError:

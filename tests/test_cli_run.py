@@ -195,7 +195,10 @@ def test_duration_not_whole_ticks_refused(tmp_path, capsys):
     argv = ["run", "--duration", "0.015", "--no-rerun", "--quiet"]
     assert main([*argv, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "--duration = 0.015: must be a whole number of control periods" in err
+    assert (
+        "--duration = 0.015 is out of range: must be a whole number of control periods"
+        in err
+    )
     assert list(tmp_path.iterdir()) == []
 
 

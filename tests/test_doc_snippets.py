@@ -84,6 +84,28 @@ def test_doc_block_runs(name, line, code, tmp_path):
     assert r.returncode == 0, f"{name} line {line}:\n{code}\n{r.stderr[-3000:]}"
 
 
+def test_the_plugin_readme_example_runs(tmp_path):
+    """khr3hv/_plugin/README.md: its MJCF saved as film.xml, then its Python
+    block, which must print the loaded film's force and voltage."""
+    page = ROOT / "khr3hv" / "_plugin" / "README.md"
+    text = page.read_text()
+    xml = text.split("```xml\n", 1)[1].split("```", 1)[0]
+    (tmp_path / "film.xml").write_text(xml)
+    [(_, code)] = python_blocks(page)
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    f, *_, v_out = (float(x) for x in r.stdout.strip("[] \n").split())
+    assert f == pytest.approx(0.7 * 9.81, rel=2e-3) and v_out == pytest.approx(
+        0.603, abs=1e-3
+    )
+
+
 # --- shell snippets -------------------------------------------------------
 # Every shell block (``` without a language or sh/bash/console/shell, and
 # 4-space indented blocks) that runs `khr3hv`, `rerun` or `.venv/bin/python

@@ -217,16 +217,16 @@ def test_heightmap_npy_and_png(tmp_path):
         (lambda: T.Flat(stiffness=1e5, damping=-3.0), "damping", "[0, 10000]"),
         (lambda: T.Flat(stiffness=1e5, plate_mass=0.01), "plate_mass", ">="),
         (lambda: T.Flat(friction=(0, 0, 0)), "friction", "sliding"),
-        (lambda: T.Rough(correlation_length=0.0), "correlation_length", "> 0"),
+        (lambda: T.Rough(correlation_length=0.0), "correlation_length", "(0, inf)"),
         (lambda: T.Rough(amplitude=0.01), "amplitude", "height_range / 6"),
-        (lambda: T.Rough(amplitude=-0.001), "amplitude", ">= 0"),
+        (lambda: T.Rough(amplitude=-0.001), "amplitude", "[0, inf)"),
         (lambda: T.Rough(cell_size=0.02), "cell_size", "correlation_length / 4"),
         (lambda: T.Steps(height=0.0), "height", "[-0.1, 0.1]"),
         (lambda: T.Steps(count=50), "start_x", "inside"),
         (lambda: T.Obstacles(size=(0.05, 0.01)), "size", "min <= max"),
         (lambda: T.Slope(angle=1.0), "angle", "[-0.5, 0.5]"),
         (lambda: T.HeightMap(path="missing.npy"), "path", ".png or .npy"),
-        (lambda: T.Flat(extent=(0, 1)), "extent", "> 0"),
+        (lambda: T.Flat(extent=(0, 1)), "extent", "(0, inf)"),
         (lambda: T.preset("no-such-ground"), "preset", "smooth-hard"),
     ],
 )
@@ -236,12 +236,17 @@ def test_bad_values_name_field_and_range(make, field, allowed):
     assert field in str(e.value) and allowed in str(e.value)
 
 
+def built_in_kinds() -> list[type]:
+    """The package's own kinds (a plugin test may have registered more)."""
+    return [c for c in T.KINDS.values() if c.__module__.startswith("khr3hv.")]
+
+
 def test_every_terrain_field_declares_its_limit():
     import dataclasses
 
     from khr3hv import fields
 
-    for cls in T.KINDS.values():
+    for cls in built_in_kinds():
         declared = fields.limits(cls)
         assert [f.name for f in dataclasses.fields(cls)] == list(declared), cls
         assert all(lim.help for lim in declared.values()), cls
@@ -398,6 +403,6 @@ def test_docs_field_tables_are_the_declared_ones():
 
     doc = (pathlib.Path(__file__).parents[1] / "docs" / "terrains.md").read_text()
     assert fields.markdown_table(T.Terrain) in doc
-    for cls in T.KINDS.values():
+    for cls in built_in_kinds():
         if cls is not T.Flat:
             assert f"\n`{cls.kind}` (" in doc and _own_table(cls, T.Terrain) in doc

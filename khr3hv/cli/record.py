@@ -46,7 +46,8 @@ def _rerun_sink(target: str):
     else:
         hint = did_you_mean(target, ("spawn", "connect"))
         raise ValueError(
-            f"--rerun {target!r}{hint}: allowed 'spawn', 'connect', FILE.rrd"
+            f"--rerun = {target!r} is out of range{hint}: must be 'spawn', "
+            "'connect' or FILE.rrd"
         )
 
     def on_row(t: float, vl: float, vr: float) -> None:
@@ -63,7 +64,10 @@ def handle(args) -> int:
     if args.duration is not None and not (
         math.isfinite(args.duration) and args.duration > 0
     ):
-        return error("record", f"--duration = {args.duration}: must be > 0 s")
+        return error(
+            "record",
+            f"--duration = {args.duration} is out of range: must be in (0, inf) s",
+        )
     try:
         check_new(args.out, "output file")
         rec, on_row = _rerun_sink(args.rerun) if args.rerun else (None, None)

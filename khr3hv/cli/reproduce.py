@@ -85,7 +85,10 @@ def handle(args) -> int:
     label = "quick" if args.quick else "default"
     out = Path(args.out or ("runs/paper-quick" if args.quick else "runs/paper"))
     if args.threads < 0:
-        return error("reproduce", f"--threads = {args.threads}: must be >= 0")
+        return error(
+            "reproduce",
+            f"--threads = {args.threads} is out of range: must be an integer >= 0",
+        )
     from khr3hv import controllers
 
     extra = list(

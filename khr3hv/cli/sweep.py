@@ -68,7 +68,9 @@ def _sweep(args) -> int:
 
     if args.threads < 0:
         return error(
-            "sweep", f"--threads = {args.threads}: must be >= 0 (0: all cores)"
+            "sweep",
+            f"--threads = {args.threads} is out of range: must be an integer >= 0 "
+            "(0: all cores)",
         )
     if args.address and args.backend != "ray":
         return error("sweep", "--address needs --backend ray")

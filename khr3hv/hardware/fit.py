@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from khr3hv.fields import load_toml
+from khr3hv.fields import compact, load_toml
 from khr3hv.sensor import SensorParams, deflection, readout, steady_state
 
 # data limits: a sensor readout [V] within +-VOLTS_MAX (far beyond any
@@ -70,16 +70,12 @@ LIMITS = {
 }
 
 
-def _g(x: float) -> str:
-    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
-
-
 def _check_value(col: str, x: float, name: str) -> None:
     lo, hi, unit = LIMITS[col]
     if not (math.isfinite(x) and lo <= x <= hi):
         raise ValueError(
             f"{name} = {x!r} is out of range: must be a finite number in "
-            f"[{_g(lo)}, {_g(hi)}] {unit}"
+            f"[{compact(lo)}, {compact(hi)}] {unit}"
         )
 
 
@@ -90,7 +86,10 @@ def check_data(data: FitData) -> None:
     if data.kind == "dynamic":
         cols["t_s"] = data.t
     elif data.kind != "static":
-        raise ValueError(f"kind = {data.kind!r}: must be 'static' or 'dynamic'")
+        raise ValueError(
+            f"kind = {data.kind!r} is out of range: must be one of "
+            "['static', 'dynamic']"
+        )
     n = len(data.v)
     for col, a in cols.items():
         a = np.asarray(a, float)

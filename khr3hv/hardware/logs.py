@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from khr3hv.fields import compact
 from khr3hv.hardware.fit import TIME_MAX, VOLTS_MAX
 from khr3hv.mcu import ADCConfig
 
@@ -133,10 +134,6 @@ class Log:
     meta: dict = field(default_factory=dict)
 
 
-def _g(x: float) -> str:
-    return f"{x:g}".replace("e+0", "e").replace("e+", "e")
-
-
 def load_csv(path: str | os.PathLike) -> Log:
     """An analyzer CSV (header t_us,adc_l,adc_r) or a voltage CSV (header
     t_s,v_l,v_r). The micros() wrap is undone (a jump back from within
@@ -181,7 +178,8 @@ def load_csv(path: str | os.PathLike) -> Log:
                     if not (math.isfinite(x) and abs(x) <= lim):
                         raise ValueError(
                             f"{path.name}: line {n}: {col} = {x!r} is out of range: "
-                            f"must be a finite number in [{_g(-lim)}, {_g(lim)}] {unit}"
+                            "must be a finite number in "
+                            f"[{compact(-lim)}, {compact(lim)}] {unit}"
                         )
             if r is None:
                 raise ValueError(f"{path.name}: line {n}: malformed row {s!r}")

@@ -178,7 +178,7 @@ def record(
     import serial
 
     if not (isinstance(baud, int) and baud > 0):
-        raise ValueError(f"baud = {baud!r}: must be a positive integer")
+        raise ValueError(f"baud = {baud!r} is out of range: must be an integer >= 1")
     writer = LogWriter(out)
     try:
         ser = serial.Serial(port, baud, timeout=timeout)
