@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -521,7 +522,12 @@ def _terrain(t: dict, name_of: _Names, base_dir: str) -> TerrainConfig:
             t, where=src, base_dir=name_of.base_dir("terrain", "preset", base_dir)
         )
     except (ValueError, TypeError, KeyError, OSError) as e:
-        msg = str(e)  # a terrain's own check names Class.field
+        msg = str(e)  # a terrain's own check names Class.field: name it as
+        # the other sections' fields are, by where it was given
+        own = re.match(r"[A-Z]\w*\.(\w+) = ", msg)
+        if own and own.group(1) in t:
+            msg = name_of("terrain", own.group(1)) + msg[own.end(1) :]
+            raise ConfigError(msg) from None
         raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
     return TerrainConfig(label=label, ground=ground)
 

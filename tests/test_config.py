@@ -101,14 +101,17 @@ def test_one_verdict_everywhere(name, bad):
     with pytest.raises(envs.EnvConfigError) as e:
         envs.load("walk", **{name: bad})
     msgs.append(str(e.value))
+    point = f" (point {{'run.{name}': {bad!r}}})"
+    assert msgs[1].endswith(point), msgs[1]
+    msgs[1] = msgs[1].removesuffix(point)
     for m in msgs:
-        assert f"= {bad!r}" in m, m
+        assert f"= {bad!r} is out of range: must be " in m, m
         if bad != 0.015:
             assert m.endswith(f"must be {lim.words()}"), m
         else:
             assert "whole number of control periods" in m, m
     assert msgs[0].startswith("--" + name.replace("_", "-"))
-    assert msgs[1].startswith(f"run.{name} (point")
+    assert msgs[1].startswith(f"run.{name} = ")
     assert msgs[2].startswith(name)
 
 

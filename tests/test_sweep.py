@@ -298,7 +298,10 @@ def test_hash_covers_nested_preset_files(tmp_path):
 @pytest.mark.parametrize(
     ("text", "words"),
     [
-        ("[grid]\nterrain.stiffness = [-1.0]\n", "Flat.stiffness = -1.0"),
+        (
+            "[grid]\nterrain.stiffness = [-1.0]\n",
+            "terrain.stiffness = -1.0 is out of range",
+        ),
         ("[grid]\nsensor.pi = [-1.0]\n", "= -1.0 is out of range"),
         (
             "[base.run]\nduration = 0.05\n[grid]\nadc.period = [0.01, 0.02]\n",
@@ -314,7 +317,9 @@ def test_an_error_a_swept_value_causes_names_its_point(text, words):
 
 
 def test_seeds_past_the_limit_refused_before_anything_runs():
-    with pytest.raises(sweep.SpecError, match=r"run\.seed = 2147483647: its 2"):
+    with pytest.raises(
+        sweep.SpecError, match=r"run\.seed = 2147483647 is out of range: its 2"
+    ):
         plan("episodes_per_point = 2\n[base.run]\nseed = 2147483647\n")
     with pytest.raises(sweep.SpecError, match=r"2147483647\]"):
         plan("[base.run]\nseed = 2147483648\n")

@@ -168,7 +168,7 @@ def _check_path(where: str, path: str, allowed: list[str]) -> None:
 def _scenario(base: dict, point: dict, base_dir: Path) -> config.ScenarioConfig:
     """The scenario of a point (the base's alone for point {}); errors name
     the field, and the point for a swept one."""
-    labels = {p: f"{p}{_where(point)}" for p in point}
+    labels = {p: p for p in point}  # a swept field by its path
     try:
         return config.load(
             base,
@@ -181,8 +181,9 @@ def _scenario(base: dict, point: dict, base_dir: Path) -> config.ScenarioConfig:
         )
     except config.ConfigError as e:
         msg = str(e)
-        # an error of the base's fields that a swept value caused
-        raise SpecError(msg if _where(point) in msg else msg + _where(point)) from None
+        # the point at the end, also for an error of the base's fields
+        # that a swept value caused
+        raise SpecError(msg + _where(point)) from None
 
 
 def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
@@ -295,9 +296,10 @@ def plan(raw: dict, *, base_dir: str | Path = ".") -> Plan:
         s0 = sc.run.seed  # a point's episodes: seeds s0, s0 + 1, ...
         if s0 + per - 1 > config.SEED_MAX:
             raise SpecError(
-                f"run.seed{_where(c)} = {s0}: its {per} episodes' seeds "
+                f"run.seed = {s0} is out of range: its {per} episodes' seeds "
                 f"would pass {config.SEED_MAX}; must be <= "
                 f"{config.SEED_MAX - per + 1} with episodes_per_point = {per}"
+                f"{_where(c)}"
             )
         episodes += [Episode(i, j, s0 + j, cfg, key) for j in range(per)]
     # configs that can share a Batch run next to each other
