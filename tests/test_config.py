@@ -246,3 +246,22 @@ def test_the_field_page_is_the_declarations():
         section, _, name = p.partition(".")
         if config.field_limit(p) is not None and name != "base_dir":
             assert f"| `{name}` |" in page, p
+
+
+def test_the_cli_page_quotes_the_declared_ranges():
+    import re
+
+    page = (Path(__file__).parents[1] / "docs" / "cli.md").read_text().splitlines()
+    flags = {
+        "--duration": "run.duration",
+        "--seed": "run.seed",
+        "--perturb-xy": "run.perturb_xy",
+        "--perturb-yaw": "run.perturb_yaw",
+        "--v-ref": "controller.v_ref",
+    }
+    for flag, path in flags.items():
+        row = next(
+            r for r in page if r.startswith("|") and f"`{flag} " in r.split("|")[1]
+        )
+        words = config.field_limit(path).words()
+        assert re.search(r"[\[(][^\])]*[\])]", words)[0] in row, (flag, words)

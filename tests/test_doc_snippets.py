@@ -92,15 +92,9 @@ def test_the_plugin_readme_example_runs(tmp_path):
     xml = text.split("```xml\n", 1)[1].split("```", 1)[0]
     (tmp_path / "film.xml").write_text(xml)
     [(_, code)] = python_blocks(page)
-    r = subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
-    f, *_, v_out = (float(x) for x in r.stdout.strip("[] \n").split())
+    cmd = [sys.executable, "-c", code]
+    out = subprocess.check_output(cmd, cwd=tmp_path, text=True, timeout=TIMEOUT_S)
+    f, *_, v_out = (float(x) for x in out.strip("[] \n").split())
     assert f == pytest.approx(0.7 * 9.81, rel=2e-3) and v_out == pytest.approx(
         0.603, abs=1e-3
     )

@@ -62,7 +62,7 @@ def test_example_package_registers_its_controller_and_terrain(site):
     # its fields are validated as the built-ins' are, named as the field
     with pytest.raises(
         config.ConfigError,
-        match=r"\[controller\] v_margin = 9.0: must be in \(0, 5\) V",
+        match=r"\[controller\] v_margin = 9.0 is out of range: must be in \(0, 5\) V",
     ):
         config.load({"controller": {"name": "reflex", "v_margin": 9.0}})
     with pytest.raises(config.ConfigError, match="'reflex' has no v_ref"):

@@ -22,6 +22,7 @@ import numpy as np
 from khr3hv.controllers import GaitConfig, Sequencer
 
 from khr3hv import controllers, terrains
+from khr3hv.fields import out_of_range
 
 LIFT = (
     controllers.POSTURE_COLUMNS["lift_left"],
@@ -46,17 +47,14 @@ class ReflexConfig(GaitConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if not 0 < self.v_margin < 5:
-            raise ValueError(f"v_margin = {self.v_margin!r}: must be in (0, 5) V")
+            raise out_of_range("v_margin", self.v_margin, "in (0, 5) V")
         if not (isinstance(self.gate_samples, int) and 1 <= self.gate_samples <= 100):
-            raise ValueError(
-                f"gate_samples = {self.gate_samples!r}: must be an integer in [1, 100]"
-            )
+            words = "an integer in [1, 100]"
+            raise out_of_range("gate_samples", self.gate_samples, words)
         if not 0 < self.jump < 5:
-            raise ValueError(f"jump = {self.jump!r}: must be in (0, 5) V")
+            raise out_of_range("jump", self.jump, "in (0, 5) V")
         if not 0 <= self.reflex_depth <= 0.01:
-            raise ValueError(
-                f"reflex_depth = {self.reflex_depth!r}: must be in [0, 0.01] m"
-            )
+            raise out_of_range("reflex_depth", self.reflex_depth, "in [0, 0.01] m")
 
 
 @controllers.register("reflex", ReflexConfig)
@@ -127,23 +125,19 @@ class Ridges(terrains.Terrain):
 
     def validate(self) -> None:
         if not 0 < self.height <= 0.05:
-            raise ValueError(f"Ridges.height = {self.height!r}: must be in (0, 0.05] m")
+            raise out_of_range("Ridges.height", self.height, "in (0, 0.05] m")
         if not 0 < self.width < self.pitch <= 1:
-            raise ValueError(
-                f"Ridges.width = {self.width!r}, pitch = {self.pitch!r}: must "
-                "satisfy 0 < width < pitch <= 1 m"
-            )
+            words = f"in (0, pitch) m with pitch = {self.pitch!r} <= 1 m"
+            raise out_of_range("Ridges.width", self.width, words)
         if not (isinstance(self.count, int) and 1 <= self.count <= 200):
-            raise ValueError(f"Ridges.count = {self.count!r}: must be in [1, 200]")
+            raise out_of_range("Ridges.count", self.count, "an integer in [1, 200]")
         x0, x1 = (
             self.center[0] - self.extent[0] / 2,
             self.center[0] + self.extent[0] / 2,
         )
         if not x0 < self.start_x < self.start_x + self.count * self.pitch < x1:
-            raise ValueError(
-                f"Ridges.start_x = {self.start_x!r}: all ridges must lie inside "
-                f"x in ({x0:g}, {x1:g}) m"
-            )
+            words = f"such that all ridges lie inside x in ({x0:g}, {x1:g}) m"
+            raise out_of_range("Ridges.start_x", self.start_x, words)
 
     def boxes(self):
         out = super().boxes()
