@@ -30,6 +30,20 @@ def test_no_display_fails_clearly(monkeypatch, capsys):
     assert err.startswith("khr3hv view: error: no display")
 
 
+def test_bad_arguments_are_named_before_the_display(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
+    for argv, word in (
+        (["--policy", "nope"], "--policy"),
+        (["--duration", "-1"], "duration"),
+    ):
+        assert cli.main(["view", *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("khr3hv view: error:") and word in err, err
+        assert "no display" not in err
+
+
 def test_the_removed_options_are_refused(capsys):
     # --env had one legal value, walk; --time-limit is --duration's old name
     for argv in (["view", "--env", "walk"], ["view", "--time-limit", "1"]):

@@ -54,10 +54,6 @@ def display_problem(environ=None, platform: str | None = None) -> str | None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    problem = display_problem()
-    if problem:
-        print(f"khr3hv view: error: {problem}", file=sys.stderr)
-        return 2
     from khr3hv import config, controllers
 
     try:  # named as the option, before dm_control and a window are set up
@@ -75,6 +71,9 @@ def handle(args: argparse.Namespace) -> int:
         )
     except ValueError as e:
         return error("view", str(e))
+    problem = display_problem()  # after the arguments: they are named first
+    if problem:
+        return error("view", problem)
     if args.policy == "random":
         policy = envs.RandomPolicy(env, seed=args.seed)
     else:
@@ -84,9 +83,6 @@ def handle(args: argparse.Namespace) -> int:
     try:
         viewer.launch(env, policy=policy)
     except RuntimeError as e:
-        print(
-            f"khr3hv view: error: the viewer could not open a window: {e}",
-            file=sys.stderr,
-        )
-        return 1
+        error("view", f"the viewer could not open a window: {e}")
+        return 1  # it ran and failed, as docs/envs.md says
     return 0
