@@ -35,6 +35,8 @@ def register(p) -> None:
 def _rerun_sink(target: str):
     import rerun as rr
 
+    from khr3hv.recording import entities as E
+
     rec = rr.RecordingStream("khr3hv_record")
     if target == "spawn":
         rec.spawn()
@@ -51,9 +53,9 @@ def _rerun_sink(target: str):
         )
 
     def on_row(t: float, vl: float, vr: float) -> None:
-        rec.set_time("time", duration=t)
-        rec.log("analyzer/V_L", rr.Scalars(vl))
-        rec.log("analyzer/V_R", rr.Scalars(vr))
+        rec.set_time(E.LIVE_TIMELINE, duration=t)
+        rec.log(E.LIVE_VOLTS[0], rr.Scalars(vl))
+        rec.log(E.LIVE_VOLTS[1], rr.Scalars(vr))
 
     return rec, on_row
 

@@ -17,6 +17,9 @@ the log writes them, the blueprint shows them and the reader reads them back.
                                  corrections, a plugin's own state)
     episode/final_torso_pos      torso position after the last step
     scenario                     resolved scenario (JSON), static
+
+`khr3hv record --rerun` streams a recording of its own on the timeline
+LIVE_TIMELINE: analyzer/V_L, analyzer/V_R, the two channels' volts.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ CONTROLLER_STATE = ("phase", "stance", "steps")
 EVENTS = "controller/events"
 FINAL_TORSO_POS = "episode/final_torso_pos"
 SCENARIO = "scenario"
+LIVE_TIMELINE = "time"
+LIVE_VOLTS = ("analyzer/V_L", "analyzer/V_R")
 
 
 def body(name: str) -> str:
