@@ -11,10 +11,12 @@ starting `khr3hv CMD: error:`, and exits with status 2."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
 import os
 import sys
+import warnings
 
 from khr3hv.fields import did_you_mean
 
@@ -58,6 +60,30 @@ class Parser(argparse.ArgumentParser):
         first = extra[0]
         hint = did_you_mean(first.split("=", 1)[0], opts) if first[:1] == "-" else ""
         self.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
+
+
+@contextlib.contextmanager
+def printed(cmd: str, kinds: dict[type, str]):
+    """The library's warnings of these categories printed as they come, one
+    line each, `khr3hv CMD: PREFIX MESSAGE` (kinds: category -> prefix, e.g.
+    "warning:" or ""); other warnings shown as before."""
+    with warnings.catch_warnings():
+        other = warnings.showwarning
+
+        def show(message, category, *rest, **kw):
+            for kind, prefix in kinds.items():
+                if issubclass(category, kind):
+                    line = " ".join(
+                        filter(None, (f"khr3hv {cmd}:", prefix, str(message)))
+                    )
+                    print(line, file=sys.stderr)
+                    return
+            other(message, category, *rest, **kw)
+
+        for kind in kinds:
+            warnings.simplefilter("always", kind)
+        warnings.showwarning = show
+        yield
 
 
 def command_name(module: str) -> str:

@@ -4,13 +4,11 @@ khr3hv.scenario (resolve a scenario, execute it into a run directory)."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import signal
 import sys
-import warnings
 from pathlib import Path
 
-from khr3hv.cli import error
+from khr3hv.cli import error, printed
 from khr3hv.cli.files import cannot_write
 from khr3hv.interrupts import Interrupts
 from khr3hv.progress import run_progress
@@ -85,32 +83,11 @@ def handle(args: argparse.Namespace) -> int:
     return code
 
 
-@contextlib.contextmanager
-def _printed():
-    """execute's RunWarning and RunNote printed as they come, one line each
-    (other warnings shown as before)."""
-    with warnings.catch_warnings():
-        other = warnings.showwarning
-
-        def show(message, category, *rest, **kw):
-            if issubclass(category, RunWarning):
-                print(f"khr3hv run: warning: {message}", file=sys.stderr)
-            elif issubclass(category, RunNote):
-                print(f"khr3hv run: {message}", file=sys.stderr)
-            else:
-                other(message, category, *rest, **kw)
-
-        for category in (RunWarning, RunNote):
-            warnings.simplefilter("always", category)
-        warnings.showwarning = show
-        yield
-
-
 def _execute(args, sc: Scenario, out: Path, prog) -> int:
     from khr3hv.background import OutputError
 
     try:
-        with _printed():
+        with printed("run", {RunWarning: "warning:", RunNote: ""}):
             s = execute(
                 sc,
                 out,

@@ -7,7 +7,7 @@ import signal
 import sys
 from pathlib import Path
 
-from khr3hv.cli import error
+from khr3hv.cli import error, printed
 from khr3hv.cli.files import cannot_write
 from khr3hv.interrupts import Interrupts
 
@@ -78,15 +78,16 @@ def _sweep(args) -> int:
         sweep.check_out(Path(args.out))  # before a large spec is expanded
         p = sweep.load_spec(args.spec)
         text = Path(args.spec).read_text()
-        res = sweep.run_sweep(
-            p,
-            args.out,
-            spec_text=text,
-            threads=args.threads,
-            backend=args.backend,
-            address=args.address,
-            progress=not args.quiet,
-        )
+        with printed("sweep", {sweep.SweepWarning: "warning:"}):
+            res = sweep.run_sweep(
+                p,
+                args.out,
+                spec_text=text,
+                threads=args.threads,
+                backend=args.backend,
+                address=args.address,
+                progress=not args.quiet,
+            )
     except sweep.SpecError as e:
         return error("sweep", str(e))
     except OSError as e:  # finished chunks stay in --out

@@ -10,7 +10,7 @@ statistics). docs/sweep.md describes the spec, the outputs and the resume
 rules; the command line is khr3hv.cli.sweep.
 """
 
-from khr3hv.sweep.execute import finish, run_chunk, run_sweep
+from khr3hv.sweep.execute import SweepWarning, finish, run_chunk, run_sweep
 from khr3hv.sweep.plan import (
     DEFAULT_CHUNK,
     FORMAT,
@@ -42,6 +42,7 @@ from khr3hv.sweep.store import (
 from khr3hv.sweep.summary import format_summary, summarize
 
 __all__ = [
+    "SweepWarning",
     "CHUNK_DIR",
     "DEFAULT_CHUNK",
     "EPISODES_FILE",

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +28,11 @@ from khr3hv.sweep.store import (
     write_parquet,
 )
 from khr3hv.sweep.summary import summarize
+
+
+class SweepWarning(UserWarning):
+    """What a sweep ran on through (a damaged chunk it runs again): the
+    command prints it, the library only warns."""
 
 
 def run_chunk(
@@ -97,7 +103,7 @@ def run_sweep(
 def _run_locked(p, out, spec_text, threads, backend, address, progress, on_tick):
     prepare_dir(out, p, spec_text or json.dumps(p.spec))
     todo = pending_chunks(
-        out, p, warn=lambda m: print(f"khr3hv sweep: warning: {m}", file=sys.stderr)
+        out, p, warn=lambda m: warnings.warn(SweepWarning(m), stacklevel=2)
     )
     done = len(p.episodes) - sum(len(p.chunk(i)) for i in todo)
     stream = sys.stderr if progress else open(os.devnull, "w")
