@@ -109,6 +109,26 @@ def test_no_library_module_imports_the_command_line():
     assert bad == []
 
 
+def test_no_library_module_speaks_for_a_command():
+    """`khr3hv CMD: ...` lines are the command line's: a library module
+    returns, raises or warns, and the command prints."""
+    bad = []
+    for m, f in _modules().items():
+        if _in_cli(m):
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                text = node.value
+            elif isinstance(node, ast.JoinedStr) and node.values:
+                first = node.values[0]
+                text = first.value if isinstance(first, ast.Constant) else ""
+            else:
+                continue
+            if text.startswith("khr3hv ") and ":" in text.split()[1]:
+                bad.append(f"{m}:{node.lineno}: {text[:40]!r}")
+    assert bad == []
+
+
 def test_no_private_name_imported_across_modules():
     mods = _modules()
     bad = []
