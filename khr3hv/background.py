@@ -29,6 +29,9 @@ from typing import Any
 
 from khr3hv.plots import FILES, PLOTTED
 
+# Rerun's flush takes seconds: this many is no limit (a file is written whole)
+NO_TIMEOUT = 1e38
+
 
 class OutputError(RuntimeError):
     """A child process writing the outputs died before it answered."""
@@ -70,11 +73,17 @@ class Background:
         self.log = _LogProxy(w)
 
     def finish(
-        self, a: dict | None, out_dir: Path, *, plot_kw: dict, flush_timeout: float
+        self,
+        a: dict | None,
+        out_dir: Path,
+        *,
+        plot_kw: dict,
+        flush_timeout: float = NO_TIMEOUT,
     ) -> tuple[list[Path], list[str]]:
         """Draw the figures of the tick arrays `a` into out_dir
         (plots.plot_run's keywords plot_kw) and flush the recording (a viewer
-        waited for at most flush_timeout s): (figure paths, warnings)."""
+        waited for at most flush_timeout s; a file: all of it): (figure
+        paths, warnings)."""
         jobs = {name: () for name in self._workers}
         if self.plots:
             jobs["figures"] = FILES

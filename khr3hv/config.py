@@ -628,7 +628,9 @@ def _adc(a: dict, name_of: _Names) -> ADCConfig:
 
 def _run(r: dict, name_of: _Names, period: float) -> RunConfig:
     _unknown(r, _names(RunConfig), "run", name_of)
-    values = {k: limit(RunConfig, k).check(v, name_of("run", k)) for k, v in r.items()}
+    values = {
+        k: limit(RunConfig, k).convert(v, name_of("run", k)) for k, v in r.items()
+    }
     run = RunConfig(**values)
     check_ticks(run.duration, period, name_of("run", "duration"))
     return run

@@ -225,7 +225,7 @@ class _ControllerGuard:
 def _check(seeds: Sequence[int]) -> list[int]:
     """The seeds as ints, checked as the run field `seed` is."""
     seed = limit(RunConfig, "seed")
-    return [seed.check(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
+    return [seed.convert(s, f"seeds[{i}]") for i, s in enumerate(seeds)]
 
 
 def run(

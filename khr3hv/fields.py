@@ -103,8 +103,6 @@ class Limit:
             raise bad
         return v
 
-    check = convert  # the loaders' name for it
-
 
 @dataclass(frozen=True)
 class OrNone(Limit):
@@ -115,8 +113,6 @@ class OrNone(Limit):
 
     def convert(self, value: Any, name: str) -> Any:
         return None if value is None else super().convert(value, name)
-
-    check = convert
 
 
 @dataclass(frozen=True)
@@ -150,8 +146,6 @@ class TupleOf(Limit):
         except ConfigError:
             raise bad from None
 
-    check = convert
-
 
 @dataclass(frozen=True)
 class Text(Limit):
@@ -166,8 +160,6 @@ class Text(Limit):
         if not isinstance(value, str):
             raise out_of_range(name, value, self.words())
         return value
-
-    check = convert
 
 
 def compact(x: float) -> str:

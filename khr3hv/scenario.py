@@ -371,7 +371,7 @@ def execute(
         wall = time.perf_counter() - t0
         if progress is not None:
             progress.finish()
-        flush_timeout = 10.0 if (spawn or connect) else 1e38
+        flush_timeout = 10.0 if (spawn or connect) else background.NO_TIMEOUT
         plot_kw = {"v_ref": v_ref, "title": sc.name}
         figures: list[Path] = []
         if bg is not None:

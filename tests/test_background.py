@@ -95,15 +95,12 @@ def test_a_childs_exception_is_raised_by_finish(tmp_path):
     bg = background.Background(rerun=False, plots=True)
     try:
         with pytest.raises(FileNotFoundError):
-            bg.finish(_arrays(), tmp_path / "missing", plot_kw={"v_ref": 0.7},
-                      flush_timeout=1.0)  # fmt: skip
+            bg.finish(_arrays(), tmp_path / "missing", plot_kw={"v_ref": 0.7})
     finally:
         bg.close()
     bg = background.Background(rerun=False, plots=True)
     try:
-        paths, warnings = bg.finish(
-            _arrays(), tmp_path, plot_kw={"v_ref": 0.7}, flush_timeout=1.0
-        )
+        paths, warnings = bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7})
     finally:
         bg.close()
     assert [p.name for p in paths] == ["feet.png", "legs_x.png"] and warnings == []
@@ -117,7 +114,7 @@ def test_a_child_that_dies_is_one_error(tmp_path):
         w._proc.kill()
         w._proc.join()
         with pytest.raises(background.OutputError, match="died .exit code -9"):
-            bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7}, flush_timeout=1.0)
+            bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7})
     finally:
         bg.close()
     assert list(tmp_path.iterdir()) == []

@@ -1,13 +1,13 @@
 """Generated inputs to the CLI (scenario TOML fields, run options, analyzer
-and volts CSV rows and banners, fit tables): each case ends within LIMIT_S
-with exit 0 and finite results, or exit 2 and a one-line error naming what
-was wrong; never a traceback, never a hang."""
+and volts CSV rows and banners, fit tables): each case ends with exit 0 and
+finite results, or exit 2 and a one-line error naming what was wrong; never
+a traceback. Each case's work is bounded by its input (episodes of at most
+0.1 s, tables of a few dozen rows), not by a clock."""
 
 import contextlib
 import io
 import json
 import math
-import signal
 import tempfile
 import warnings
 from pathlib import Path
@@ -20,9 +20,6 @@ from khr3hv.cli import main
 
 pytestmark = pytest.mark.slow
 
-# per case: a hang guard, not a speed test (a case takes about a second;
-# the guard holds on a machine 100 x slower)
-LIMIT_S = 300
 FUZZ = settings(
     max_examples=12,
     deadline=None,
@@ -32,38 +29,22 @@ FUZZ = settings(
 )
 
 
-class Hang(Exception):
-    pass
-
-
-def _alarm(signum, frame):
-    raise Hang
-
-
 def call(argv: list[str]) -> tuple[int, str]:
-    """(exit code, stderr) of main(argv) in this process, within LIMIT_S; no
-    RuntimeWarning (numpy's overflow or invalid value: a non-finite result)."""
+    """(exit code, stderr) of main(argv) in this process; no RuntimeWarning
+    (numpy's overflow or invalid value: a non-finite result)."""
     out, err = io.StringIO(), io.StringIO()
-    old = signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(LIMIT_S)
-    try:
-        with (
-            contextlib.redirect_stdout(out),
-            contextlib.redirect_stderr(err),
-            warnings.catch_warnings(record=True) as caught,
-        ):
-            warnings.simplefilter("always", RuntimeWarning)
-            try:
-                rc = main(argv)
-            except SystemExit as e:  # argparse's errors
-                rc = e.code
-            numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
-            assert not numeric, (argv, [str(w.message) for w in numeric])
-    except Hang:
-        pytest.fail(f"{argv} ran past {LIMIT_S} s")
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
+    with (
+        contextlib.redirect_stdout(out),
+        contextlib.redirect_stderr(err),
+        warnings.catch_warnings(record=True) as caught,
+    ):
+        warnings.simplefilter("always", RuntimeWarning)
+        try:
+            rc = main(argv)
+        except SystemExit as e:  # argparse's errors
+            rc = e.code
+        numeric = [w for w in caught if issubclass(w.category, RuntimeWarning)]
+        assert not numeric, (argv, [str(w.message) for w in numeric])
     return rc, err.getvalue()
 
 

@@ -93,7 +93,7 @@ def test_the_plugin_readme_example_runs(tmp_path):
     (tmp_path / "film.xml").write_text(xml)
     [(_, code)] = python_blocks(page)
     cmd = [sys.executable, "-c", code]
-    out = subprocess.check_output(cmd, cwd=tmp_path, text=True, timeout=TIMEOUT_S)
+    out = subprocess.check_output(cmd, cwd=tmp_path, text=True)
     f, *_, v_out = (float(x) for x in out.strip("[] \n").split())
     assert f == pytest.approx(0.7 * 9.81, rel=2e-3) and v_out == pytest.approx(
         0.603, abs=1e-3

@@ -16,7 +16,7 @@ ROOTS = {
 # the command line: its package and `python -m khr3hv`
 CLI = "khr3hv.cli"
 # the modules of khr3hv/cli/ that are no command
-CLI_SHARED = {"__init__", "__main__", "files"}
+CLI_SHARED = {"__init__", "files"}
 
 
 def _in_cli(m: str) -> bool:

@@ -46,7 +46,7 @@ def site(tmp_path, monkeypatch):
 
 def khr3hv(*args, cwd):
     return subprocess.run(
-        [sys.executable, "-m", "khr3hv.cli", *args],
+        [sys.executable, "-m", "khr3hv", *args],
         cwd=cwd,
         capture_output=True,
         text=True,

@@ -186,7 +186,7 @@ def test_resume_after_kill(finished, tmp_path, sig):
     kept = {f.name: f.read_bytes() for f in done}
     stamps = {f.name: f.stat().st_mtime_ns for f in done}
     assert not (out / sweep.EPISODES_FILE).exists()
-    cmd = [sys.executable, "-m", "khr3hv.cli", *sweep_cmd(spec, out)]
+    cmd = [sys.executable, "-m", "khr3hv", *sweep_cmd(spec, out)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     # finished chunks were neither redone nor lost
@@ -209,7 +209,7 @@ def test_signal_exit_code_wherever_it_lands(finished, tmp_path, sig):
     exits, where the default handlers are back)."""
     spec, _, _ = finished
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "khr3hv.cli", *sweep_cmd(spec, out)]
+    cmd = [sys.executable, "-m", "khr3hv", *sweep_cmd(spec, out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 240
     while not (out / "chunks" / "chunk-000000.parquet").exists():
