@@ -417,13 +417,7 @@ class Metrics:
         # tick 0 is the reset's forward pass (no warm start): a force spike
         if k > 0:
             self.peak = np.where(live[:, None], np.maximum(self.peak, f), self.peak)
-        step = self.events.update(
-            (t,),
-            in_contact(f)[None],
-            (v > self.v_ref)[None],
-            foot_z[None],
-            live[None],
-        )[0]
+        step = self.events.sample(float(t), in_contact(f), v > self.v_ref, foot_z, live)
         if step.any():
             for i, j in zip(*np.nonzero(step), strict=True):
                 # downward foot speed over the tick that ended in contact

@@ -113,7 +113,7 @@ class Detector:
         all_live = np.ones(self.nsim, bool)
         out = np.zeros((len(t), self.nsim, 2), bool)
         for k in range(len(t)):
-            out[k] = self._sample(
+            out[k] = self.sample(
                 float(t[k]),
                 contact[k],
                 loaded[k],
@@ -122,7 +122,13 @@ class Detector:
             )
         return out
 
-    def _sample(self, t, contact, loaded, z, live) -> np.ndarray:
+    def sample(self, t: float, contact, loaded, z=None, live=None) -> np.ndarray:
+        """Feed one sample (the simulation's tick): contact and loaded
+        (nsim, 2) bool, z (nsim, 2) [m] or None, live (nsim,) or None (all).
+        Keeps `contact` as its state: pass an array of its own. Returns
+        which feet completed a step, (nsim, 2)."""
+        if live is None:
+            live = np.ones(self.nsim, bool)
         air = ~self.was_contact
         land = contact & air
         land_any = land.any()
