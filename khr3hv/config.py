@@ -482,12 +482,16 @@ def _dataclass(cls: type, fields: dict, section: str, name_of: _Names):
         raise ConfigError(_named(str(e), section, fields, name_of)) from None
 
 
-def _named(msg: str, section: str, fields: Mapping, name_of: _Names) -> str:
-    """A section's error "field = ..." with the field named as name_of does."""
-    for k in fields:
-        if msg.startswith(f"{k} ="):
-            return name_of(section, k) + msg[len(k) :]
-    return f"{name_of(section)} {msg}"
+def _named(
+    msg: str, section: str, fields: Mapping, name_of: _Names, other: str = "{} {}"
+) -> str:
+    """A section's error "field = ..." (or "Class.field = ...", as a
+    terrain's own check names it) with the field named as name_of does; any
+    other error formatted by `other` with the section's name."""
+    field = re.match(r"(?:[A-Z]\w*\.)?(\w+) =", msg)
+    if field and field.group(1) in fields:
+        return name_of(section, field.group(1)) + msg[field.end(1) :]
+    return other.format(name_of(section), msg)
 
 
 def _terrain(t: dict, name_of: _Names, base_dir: str) -> TerrainConfig:
@@ -522,13 +526,10 @@ def _terrain(t: dict, name_of: _Names, base_dir: str) -> TerrainConfig:
             t, where=src, base_dir=name_of.base_dir("terrain", "preset", base_dir)
         )
     except (ValueError, TypeError, KeyError, OSError) as e:
-        msg = str(e)  # a terrain's own check names Class.field: name it as
-        # the other sections' fields are, by where it was given
-        own = re.match(r"[A-Z]\w*\.(\w+) = ", msg)
-        if own and own.group(1) in t:
-            msg = name_of("terrain", own.group(1)) + msg[own.end(1) :]
+        msg = str(e)
+        if msg.startswith(src):  # a nested terrain file's error, named already
             raise ConfigError(msg) from None
-        raise ConfigError(msg if msg.startswith(src) else f"{src}: {msg}") from None
+        raise ConfigError(_named(msg, "terrain", t, name_of, "{}: {}")) from None
     return TerrainConfig(label=label, ground=ground)
 
 
