@@ -44,40 +44,39 @@ def leg_ik(x: np.ndarray, h: np.ndarray, bend: float):
 def targets(params: np.ndarray, bend: float, crouch: float = 0.0) -> np.ndarray:
     """Servo targets (nsim, nu) in actuator order from posture params; the
     CROUCH column (0..1) blends the knee half-bend from the stable pose's to
-    `bend` [rad] and lowers the hip by that fraction of `crouch` [m]."""
+    `bend` [rad] and lowers the hip by that fraction of `crouch` [m]. Both
+    legs at once: (nsim, 2) arrays, left then right."""
     out = np.zeros((params.shape[0], len(robot.ACTUATOR_NAMES)))
-    bend = robot.STABLE_BEND + (bend - robot.STABLE_BEND) * params[:, CROUCH]
+    c = params[:, CROUCH]
+    bend = robot.STABLE_BEND + (bend - robot.STABLE_BEND) * c
     roll, lean = params[:, ROLL], params[:, LEAN]
-    hip_roll = lean - roll
-    for xi, hi, (pitch, knee_j, ankle_j, roll_j, ankle_roll_j) in _LEGS:
-        h = foot_height(params, hi) + crouch * params[:, CROUCH]
-        out[:, pitch], out[:, knee_j], out[:, ankle_j] = leg_ik(params[:, xi], h, bend)
-        out[:, roll_j] = hip_roll
-        out[:, ankle_roll_j] = roll
+    h = foot_heights(params) + (crouch * c)[:, None]
+    hip, knee, ankle = leg_ik(np.take(params, _X, axis=1), h, bend[:, None])
+    out[:, _HIP_PITCH], out[:, _KNEE], out[:, _ANKLE_PITCH] = hip, knee, ankle
+    out[:, _HIP_ROLL] = (lean - roll)[:, None]
+    out[:, _ANKLE_ROLL] = roll[:, None]
     return out
 
 
-# per leg: its posture columns and its joints' actuator indices
-_LEGS = tuple(
-    (
-        xi,
-        hi,
-        tuple(
-            _JOINT[f"{side}_{j}"]
-            for j in ("hip_pitch", "knee", "ankle_pitch", "hip_roll", "ankle_roll")
-        ),
-    )
-    for side, xi, hi in (("left", XL, HL), ("right", XR, HR))
+# each leg's posture columns and joints' actuator indices, left then right
+_X, _H = [XL, XR], [HL, HR]
+_HIP_PITCH, _KNEE, _ANKLE_PITCH, _HIP_ROLL, _ANKLE_ROLL = (
+    [_JOINT[f"{side}_{j}"] for side in robot.SIDES]
+    for j in ("hip_pitch", "knee", "ankle_pitch", "hip_roll", "ankle_roll")
 )
+# the sign of the lean that raises each leg's hip (lean > 0 raises the right)
+_RAISED_BY = np.array([-1.0, 1.0])
 
 
-def foot_height(params: np.ndarray, col: int) -> np.ndarray:
-    """A foot's lift [m] below its own hip: column `col` (HL or HR) less what
-    the lean raises that hip (the lean turns the pelvis about the stance
-    hip; lean > 0 is over the left foot and raises the right hip)."""
-    raised = np.sign(params[:, LEAN]) == (1.0 if col == HR else -1.0)
-    up = 2 * HIP_ROLL_Y * np.sin(np.abs(params[:, LEAN]))
-    return params[:, col] - np.where(raised, up, 0.0)
+def foot_heights(params: np.ndarray) -> np.ndarray:
+    """(nsim, 2) each foot's lift [m] below its own hip, left then right:
+    its column (HL, HR) less what the lean raises that hip (the lean turns
+    the pelvis about the stance hip; lean > 0 is over the left foot and
+    raises the right hip)."""
+    lean = params[:, LEAN]
+    raised = np.sign(lean)[:, None] == _RAISED_BY
+    up = 2 * HIP_ROLL_Y * np.sin(np.abs(lean))
+    return np.take(params, _H, axis=1) - np.where(raised, up[:, None], 0.0)
 
 
 @functools.cache

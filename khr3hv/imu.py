@@ -86,16 +86,30 @@ class IMUConfig:
         return np.repeat([self.gyro_range / half, self.accel_range / half], 3)
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (n, 4) wxyz quaternions."""
-    aw, ax, ay, az = a.T
-    bw, bx, by, bz = b.T
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[:, 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[:, 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[:, 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[:, 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+# The Hamilton product conj(a) b of wxyz quaternions as four (n, 4) terms
+# summed in order, term k = a_k * b[:, _QPERM[k]] * _QSIGN[k]: output i's
+# terms are those of the textbook formula, in its order and with its signs
+# (conj(a)'s included: x - y and x + (-y) round alike), in four array
+# operations instead of forty.
+_QPERM = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_QSIGN = (
+    np.array(
+        [[1, 1, 1, 1], [-1, 1, -1, 1], [-1, 1, 1, -1], [-1, -1, 1, 1]], dtype=float
+    )
+    * np.array([1.0, -1.0, -1.0, -1.0])[:, None]
+)
+# the world-from-sensor matrix's transpose (world -> sensor) from the nine
+# products of a unit quaternion's components, row-major: entry e is
+# _RDIAG[e] - 2 (p[_RA[e]] + _RSIGN[e] p[_RB[e]]) on the diagonal and
+# 2 (p[_RA[e]] + _RSIGN[e] p[_RB[e]]) off it
+_P1 = np.array([1, 2, 3, 1, 1, 2, 0, 0, 0])  # xx yy zz xy xz yz wx wy wz
+_P2 = np.array([1, 2, 3, 2, 3, 3, 1, 2, 3])
+_XX, _YY, _ZZ, _XY, _XZ, _YZ, _WX, _WY, _WZ = range(9)
+_RA = np.array([_YY, _XY, _XZ, _XY, _XX, _YZ, _XZ, _YZ, _XX])
+_RB = np.array([_ZZ, _WZ, _WY, _WZ, _ZZ, _WX, _WY, _WX, _YY])
+_RSIGN = np.array([1, 1, -1, -1, 1, 1, 1, -1, 1], dtype=float)
+_RDIAG = np.array([1, 0, 0, 0, 1, 0, 0, 0, 1], dtype=bool)
+_GRAVITY = np.array([0.0, 0.0, G])
 
 
 def period_means(
@@ -110,30 +124,21 @@ def period_means(
     attitude (wxyz) and world velocity [m/s] at its start (0) and end (1):
     the rotation between the attitudes over the period, and the velocity
     change plus gravity turned into the frame at the period's end."""
-    q0 = np.asarray(quat0, float) * [1, -1, -1, -1]  # conjugate
-    dq = _quat_mul(q0, np.asarray(quat1, float))
-    dq *= np.where(dq[:, :1] < 0, -1.0, 1.0)  # the short way round
+    q0, q1 = np.asarray(quat0, float), np.asarray(quat1, float)
+    # np.take keeps rows contiguous (fancy indexing on axis 1 would not), so
+    # the reductions below add in the order they did
+    t = q0[:, :, None] * np.take(q1, _QPERM, axis=1) * _QSIGN
+    dq = t[:, 0] + t[:, 1] + t[:, 2] + t[:, 3]  # conj(q0) q1
+    np.negative(dq, out=dq, where=dq[:, :1] < 0)  # the short way round
     v = dq[:, 1:]
     s = np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True))  # its norm
     angle = 2 * np.arctan2(s, dq[:, :1])
     axis = np.divide(v, s, out=np.zeros_like(v), where=s > 1e-12)
     gyro = axis * angle / period
-    f_world = (np.asarray(vel1, float) - vel0) / period + [0.0, 0.0, G]
-    w, x, y, z = np.asarray(quat1, float).T
-    # rows of the world-from-sensor matrix's transpose: world -> sensor
-    rot = np.empty((len(w), 3, 3))
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    rot[:, 0, 0] = 1 - 2 * (yy + zz)
-    rot[:, 0, 1] = 2 * (xy + wz)
-    rot[:, 0, 2] = 2 * (xz - wy)
-    rot[:, 1, 0] = 2 * (xy - wz)
-    rot[:, 1, 1] = 1 - 2 * (xx + zz)
-    rot[:, 1, 2] = 2 * (yz + wx)
-    rot[:, 2, 0] = 2 * (xz + wy)
-    rot[:, 2, 1] = 2 * (yz - wx)
-    rot[:, 2, 2] = 1 - 2 * (xx + yy)
+    f_world = (np.asarray(vel1, float) - vel0) / period + _GRAVITY
+    p = np.take(q1, _P1, axis=1) * np.take(q1, _P2, axis=1)
+    r = 2 * (np.take(p, _RA, axis=1) + np.take(p, _RB, axis=1) * _RSIGN)
+    rot = np.where(_RDIAG, 1 - r, r).reshape(-1, 3, 3)
     return gyro, np.einsum("nij,nj->ni", rot, f_world)
 
 
