@@ -175,7 +175,7 @@ class IMU:
         self.noise = np.repeat([c.gyro_noise, c.accel_noise], 3)
         half = 1 << (c.bits - 1)
         self._lo, self._hi = -half, half - 1
-        self._noise = NoiseStream(rngs, NAXIS)
+        self._noise = NoiseStream(rngs, NAXIS, self.noise)
 
     def read(
         self, gyro: np.ndarray, accel: np.ndarray
@@ -186,7 +186,8 @@ class IMU:
                 f"gyro and accel have shapes {np.shape(gyro)} and "
                 f"{np.shape(accel)}; expected ({self.nsim}, 3) each"
             )
-        x = x * self.scale + self.bias + self.noise * self._noise.draw()
-        counts = np.minimum(np.maximum(np.rint(x / self.lsb), self._lo), self._hi)
+        x = x * self.scale + self.bias + self._noise.draw()  # noise: scaled draws
+        counts = np.rint(x / self.lsb)
+        np.minimum(np.maximum(counts, self._lo, out=counts), self._hi, out=counts)
         counts = counts.astype(np.int64)
         return counts, counts * self.lsb

@@ -60,12 +60,13 @@ def seed_list(seed: int | Sequence[int], nsim: int) -> list[int]:
 
 
 class NoiseStream:
-    """Standard normal draws (nsim, width) per sample, each simulation from
-    its own generator, refilled in blocks: the per-sim loop stays off the
+    """Normal draws (nsim, width) per sample, standard ones times `std`
+    (a number or one per column), each simulation from its own generator,
+    refilled in blocks: the per-sim loop and the scaling stay off the
     per-tick path."""
 
-    def __init__(self, rngs: list, width: int):
-        self.rngs, self.width = rngs, width
+    def __init__(self, rngs: list, width: int, std: float | np.ndarray = 1.0):
+        self.rngs, self.width, self.std = rngs, width, std
         self.block = np.zeros((len(rngs), 0, width))
         self.k = 0
 
@@ -73,6 +74,7 @@ class NoiseStream:
         if self.k >= self.block.shape[1]:
             shape = (_BLOCK, self.width)
             self.block = np.stack([r.standard_normal(shape) for r in self.rngs])
+            self.block *= self.std
             self.k = 0
         self.k += 1
         return self.block[:, self.k - 1]
@@ -100,7 +102,7 @@ class MCU:
 
     def reset(self) -> None:
         rngs = [np.random.default_rng(s) for s in self.seeds]
-        self._noise = NoiseStream(rngs, self.nchannel)
+        self._noise = NoiseStream(rngs, self.nchannel, self.config.noise)
 
     def quantize(self, v: np.ndarray) -> np.ndarray:
         c = self.config
@@ -118,6 +120,9 @@ class MCU:
                 f"v_out has shape {v.shape}; expected ({self.nsim}, {self.nchannel})"
             )
         if self.config.noise > 0:
-            v = v + self.config.noise * self._noise.draw()
-        counts = self.quantize(v)
-        return counts, self.to_volts(counts)
+            v = v + self._noise.draw()
+        c = self.config
+        counts = np.floor(v / c.lsb)
+        np.minimum(np.maximum(counts, 0, out=counts), c.levels - 1, out=counts)
+        counts = counts.astype(np.int64)  # as quantize()
+        return counts, counts * c.lsb
