@@ -5,7 +5,8 @@
         ['{"terrain": "overrides"}']
 
 e.g. `table2 20 smooth-hard,non-smooth-hard 0:5 '{"n_steps": 60}'`
-(results in docs/experiments/gait_true_foot.md).
+(results in docs/experiments/gait_true_foot.md). "slow": episodes under
+0.02 m/s that did not fall.
 """
 
 import json
@@ -38,6 +39,7 @@ def main() -> None:
         v = m["distance_m"] / dur
         print(
             f"{name:16s} {ctl} falls {int(m['fell'].sum())}/{len(seeds)} "
+            f"slow {int(((v < 0.02) & ~m['fell']).sum())} "
             f"steps {m['steps'].tolist()} v_min {v.min():.4f} v_mean {v.mean():.4f} "
             f"step_s {np.nanmean(m['mean_step_s']):.3f} "
             f"fall_s {np.round(m['fall_time_s'], 1).tolist()} {time.time() - t0:.0f}s",
