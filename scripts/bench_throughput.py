@@ -25,7 +25,7 @@ closed loop >= 0.5 x smooth closed loop; on rough ground the batch at least
 as fast as the Python loop.
 
     python scripts/bench_throughput.py [--nsims 16 1] [--duration 5] [--threads 0]
-        [--terrains smooth-hard non-smooth-hard] [--balance imu]
+        [--terrains smooth-hard non-smooth-hard] [--balance imu] [--repeats 1]
 """
 
 from __future__ import annotations
@@ -72,20 +72,24 @@ def grounds(cfg: episode.EpisodeConfig, seeds) -> list:
     return [terrains.replace(t, seed=s) for s in seeds]
 
 
-def closed_loop(cfg, seeds, threads):
+def closed_loop(cfg, seeds, threads, repeats=1):
     """(wall s, s inside Batch.step, the controls of every tick): timed as
-    a user runs it, then run again (deterministic) to keep the controls."""
-    with StepTimer() as timer:
-        t0 = time.perf_counter()
-        episode.run(cfg, seeds, nthread=threads)
-        wall = time.perf_counter() - t0
+    a user runs it (repeats times: the run with the median physics share),
+    then run again (deterministic) to keep the controls."""
+    runs = []
+    for _ in range(repeats):
+        with StepTimer() as timer:
+            t0 = time.perf_counter()
+            episode.run(cfg, seeds, nthread=threads)
+            runs.append((time.perf_counter() - t0, timer.spent))
+    wall, spent = sorted(runs, key=lambda r: r[1] / r[0])[len(runs) // 2]
     ctrls = []
 
     def keep(tick):
         ctrls.append(np.array(tick.batch.bind("ctrl")))
 
     episode.run(cfg, seeds, nthread=threads, on_tick=keep)
-    return wall, timer.spent, ctrls
+    return wall, spent, ctrls
 
 
 def replay(cfg, seeds, threads, nstep, ctrls) -> float:
@@ -156,6 +160,13 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="0: all cores")
     ap.add_argument("--terrains", nargs=2, default=["smooth-hard", "non-smooth-hard"])
     ap.add_argument("--balance", default="imu", choices=["imu", "none"])
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="closed-loop runs per row; the one with the median physics share "
+        "is reported (a shared machine's noise)",
+    )
     a = ap.parse_args()
     threads = a.threads or os.cpu_count() or 1
     cc = controllers.make_config("table2", {"balance": a.balance})
@@ -186,7 +197,7 @@ def main() -> None:
         for nsim in a.nsims:
             seeds = list(range(nsim))
             total = nsim * nticks * nstep
-            wall, physics, ctrls = closed_loop(cfg, seeds, threads)
+            wall, physics, ctrls = closed_loop(cfg, seeds, threads, a.repeats)
             rate = total / wall
             rep = total / replay(cfg, seeds, threads, nstep, ctrls)
             closed[name, nsim] = rate
