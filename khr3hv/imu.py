@@ -99,9 +99,9 @@ _QSIGN = (
     * np.array([1.0, -1.0, -1.0, -1.0])[:, None]
 )
 # the world-from-sensor matrix's transpose (world -> sensor) from the nine
-# products of a unit quaternion's components, row-major: entry e is
-# _RDIAG[e] - 2 (p[_RA[e]] + _RSIGN[e] p[_RB[e]]) on the diagonal and
-# 2 (p[_RA[e]] + _RSIGN[e] p[_RB[e]]) off it
+# products p of a unit quaternion's components, row-major: entry e is
+# r = 2 (p[_RA[e]] + _RSIGN[e] p[_RB[e]]) off the diagonal and 1 - r on it
+# (_RDIAG)
 _P1 = np.array([1, 2, 3, 1, 1, 2, 0, 0, 0])  # xx yy zz xy xz yz wx wy wz
 _P2 = np.array([1, 2, 3, 2, 3, 3, 1, 2, 3])
 _XX, _YY, _ZZ, _XY, _XZ, _YZ, _WX, _WY, _WZ = range(9)

@@ -65,6 +65,32 @@ def test_period_means_of_a_steady_rotation():
     )
 
 
+def test_period_means_match_mujocos_quaternion_math_on_a_batch():
+    # random attitudes and velocity changes, with a sign-flipped end
+    # quaternion (the same attitude: the short way round) and no rotation
+    rng = np.random.default_rng(3)
+    n, T = 9, 0.01
+    q0 = rng.normal(size=(n, 4))
+    q0 /= np.linalg.norm(q0, axis=1, keepdims=True)
+    q1 = q0 + rng.normal(size=(n, 4)) * 0.05
+    q1 /= np.linalg.norm(q1, axis=1, keepdims=True)
+    q1[1] = -q1[1]
+    q1[2] = q0[2]
+    v0, v1 = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    gyro, acc = period_means(q0, q1, v0, v1, T)
+    for i in range(n):
+        conj, dq, rate = np.zeros(4), np.zeros(4), np.zeros(3)
+        mujoco.mju_negQuat(conj, q0[i])
+        mujoco.mju_mulQuat(dq, conj, q1[i])
+        mujoco.mju_quat2Vel(rate, dq if dq[0] >= 0 else -dq, T)
+        np.testing.assert_allclose(gyro[i], rate, rtol=1e-9, atol=1e-12)
+        inv, f = np.zeros(4), np.zeros(3)
+        mujoco.mju_negQuat(inv, q1[i])
+        mujoco.mju_rotVecQuat(f, (v1[i] - v0[i]) / T + [0, 0, G], inv)
+        np.testing.assert_allclose(acc[i], f, rtol=1e-12, atol=1e-9)
+    assert not gyro[2].any()
+
+
 def _rotation_about_x_then_y(roll, pitch):
     """Specific force (n, 3) and body rates (n, 3) of a body at rest in
     gravity whose ZYX roll and pitch follow the arrays roll(t), pitch(t)."""
