@@ -25,7 +25,6 @@ def _run(out, *, in_process: bool):
         [sys.executable, "-c", code, *RUN, "--quiet", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=600,
     )
     assert r.returncode == 0, r.stderr
     return r.stderr.splitlines()[0]

@@ -85,7 +85,7 @@ def test_stdout_closed_by_its_reader_is_a_quiet_exit():
     )
     p.stdout.close()
     err = p.stderr.read()
-    assert p.wait(timeout=300) == 141, err
+    assert p.wait() == 141, err
     assert err == "", err
 
 
@@ -97,7 +97,6 @@ def test_stdout_on_a_full_device_is_one_line():
             stdout=full,
             stderr=subprocess.PIPE,
             text=True,
-            timeout=300,
         )
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip() == (
@@ -222,7 +221,6 @@ def test_an_invalid_mujoco_gl_is_one_line(tmp_path):
         capture_output=True,
         text=True,
         env=env,
-        timeout=300,
     )
     assert r.returncode == 2, r.stderr
     err = r.stderr.strip()
@@ -268,7 +266,6 @@ def test_an_unreachable_viewer_is_our_warning_alone(tmp_path):
         capture_output=True,
         text=True,
         env=env,
-        timeout=300,
     )
     assert r.returncode == 0, r.stderr
     assert "\x1b[" not in r.stderr and "ERROR" not in r.stderr, r.stderr

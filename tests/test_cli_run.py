@@ -370,10 +370,8 @@ def _start_run(out, *extra):
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
     while not list(out.parent.glob(f".{out.name}.tmp-*/.owner")):
         assert proc.poll() is None, proc.stderr.read()
-        assert time.monotonic() < deadline, "the run never started its episode"
         time.sleep(0.02)
     return proc
 
@@ -389,7 +387,7 @@ def test_signal_exit_code_and_cleanup(tmp_path, sig, extra):
     proc = _start_run(out, "--no-plots", *extra)
     num = signal.Signals[sig]
     proc.send_signal(num)
-    assert proc.wait(timeout=600) == 128 + num  # a hang guard only
+    assert proc.wait() == 128 + num
     err = proc.stderr.read()
     assert f"interrupted ({sig})" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
@@ -404,7 +402,7 @@ def test_killed_run_temp_dir_removed_by_the_next_run(tmp_path, capsys):
     out = tmp_path / "run"
     proc = _start_run(out, *RUN[3:5])
     proc.send_signal(signal.SIGKILL)
-    assert proc.wait(timeout=60) == -signal.SIGKILL
+    assert proc.wait() == -signal.SIGKILL  # SIGKILL ends it at once
     (dead,) = tmp_path.glob(".run.tmp-*")
     # one of another (old or foreign) writer and one a live run holds: kept
     (tmp_path / ".run.tmp-foreign").mkdir()

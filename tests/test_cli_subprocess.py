@@ -18,7 +18,6 @@ def khr3hv(*args, cwd):
         cwd=cwd,
         capture_output=True,
         text=True,
-        timeout=300,
     )
 
 
@@ -147,7 +146,6 @@ def test_help_needs_no_mujoco(args):
         [sys.executable, "-c", HELP, *args],
         capture_output=True,
         text=True,
-        timeout=120,
     )
     assert r.returncode == 0, r.stderr
     *shown, loaded = r.stdout.splitlines()

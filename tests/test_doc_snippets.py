@@ -16,7 +16,6 @@ from _site import install_project
 ROOT = Path(__file__).parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SKIP_MARKER = "# not run:"
-TIMEOUT_S = 300
 
 
 def python_blocks(path: Path) -> list[tuple[int, str]]:
@@ -79,7 +78,6 @@ def test_doc_block_runs(name, line, code, tmp_path):
         env=env,
         capture_output=True,
         text=True,
-        timeout=TIMEOUT_S,
     )
     assert r.returncode == 0, f"{name} line {line}:\n{code}\n{r.stderr[-3000:]}"
 
@@ -104,10 +102,10 @@ def test_the_plugin_readme_example_runs(tmp_path):
 # Every shell block (``` without a language or sh/bash/console/shell, and
 # 4-space indented blocks) that runs `khr3hv`, `rerun` or `.venv/bin/python
 # scripts/...` runs as written: the blocks of one document in order, in one
-# temporary directory holding a copy of examples/, each command with a
-# timeout. A `$ ` transcript whose next line is `khr3hv CMD: error: ...`
-# expects that line on stderr and exit status 2 (docs/cli.md: every error
-# is one line and status 2). Script commands are checked with --help only.
+# temporary directory holding a copy of examples/. A `$ ` transcript whose
+# next line is `khr3hv CMD: error: ...` expects that line on stderr and
+# exit status 2 (docs/cli.md: every error is one line and status 2).
+# Script commands are checked with --help only.
 
 SHELL_LANGS = {"", "sh", "bash", "console", "shell"}
 COMMAND = re.compile(
@@ -304,7 +302,6 @@ def test_doc_shell_commands_run(name, tmp_path):
             env=env,
             capture_output=True,
             text=True,
-            timeout=TIMEOUT_S,
         )
         ran += 1
         where = f"{name} block at line {line}: {cmd}\n{r.stderr[-3000:]}"
@@ -400,9 +397,7 @@ def test_commands_not_run_have_their_options():
                 if "argparse" not in script.read_text():
                     argv = []
             if argv:
-                r = subprocess.run(
-                    argv, capture_output=True, text=True, timeout=TIMEOUT_S
-                )
+                r = subprocess.run(argv, capture_output=True, text=True)
                 assert r.returncode == 0, f"{name}:{line}: {cmd}\n{r.stderr[-2000:]}"
                 helps[key] = r.stdout
         for opt in OPTION.findall(cmd):

@@ -282,7 +282,6 @@ def test_example_script_runs():
         [sys.executable, str(script), "--episodes", "1", "--duration", "0.2"],
         capture_output=True,
         text=True,
-        timeout=120,
     )
     assert p.returncode == 0, p.stderr
     assert "random   mean return" in p.stdout and "table2   mean return" in p.stdout

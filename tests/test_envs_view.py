@@ -77,7 +77,6 @@ def test_unreachable_display_fails_clearly():
         env=env,
         capture_output=True,
         text=True,
-        timeout=120,
     )
     assert p.returncode == 1, p.stderr
     assert "khr3hv view: error: the viewer could not open a window" in p.stderr

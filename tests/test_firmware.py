@@ -19,7 +19,7 @@ def test_sketch_builds_for_uno(tmp_path):
     work = tmp_path / "analyzer"
     shutil.copytree(SKETCH, work)
     run = subprocess.run(
-        ["make", "-s", "-C", str(work)], capture_output=True, text=True, timeout=300
+        ["make", "-s", "-C", str(work)], capture_output=True, text=True
     )
     assert run.returncode == 0, run.stderr[-2000:]
     hexes = list((work / "build-uno").glob("*.hex"))

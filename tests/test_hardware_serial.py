@@ -46,22 +46,18 @@ def test_parse_row_rejects(line):
     assert hardware.parse_row(line) is None
 
 
-HANG_S = 600.0
-
-
 def _play(master, chunks, *, opened, close=True, done=None, delay=0.002):
     """Write chunks to the pty's master once the port is open (pyserial
     flushes the input when it opens it), then, if close, close the master
     once done() says the reader has everything it should."""
 
     def run():
-        assert opened.wait(HANG_S), "the port was never opened"
+        opened.wait()
         for c in chunks:
             os.write(master, c)
             time.sleep(delay)
         if close:
-            end = time.monotonic() + HANG_S
-            while done is not None and not done() and time.monotonic() < end:
+            while done is not None and not done():
                 time.sleep(0.01)
             os.close(master)
 

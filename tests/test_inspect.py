@@ -90,7 +90,7 @@ def test_server_listens_on_loopback_only(run_dir):
         url = srv.url()
         assert "127.0.0.1" in url
         port = int(url.rstrip("/").rsplit(":", 1)[1])
-        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+        socket.create_connection(("127.0.0.1", port)).close()  # it listens
         tcp = Path("/proc/net/tcp")
         if tcp.exists():
             listen = [

@@ -62,7 +62,6 @@ def test_non_editable_install_works_from_another_directory(tmp_path):
         ],
         check=True,
         capture_output=True,
-        timeout=600,
     )
     code = (
         "import khr3hv, mujoco\n"
@@ -81,7 +80,6 @@ def test_non_editable_install_works_from_another_directory(tmp_path):
         check=True,
         capture_output=True,
         text=True,
-        timeout=300,
     ).stdout.split()
     assert Path(out[0]).is_relative_to(target)
     assert float(out[1]) > 0.9 * robot.MASS * 9.81

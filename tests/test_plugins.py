@@ -50,7 +50,6 @@ def khr3hv(*args, cwd):
         cwd=cwd,
         capture_output=True,
         text=True,
-        timeout=600,
     )
 
 

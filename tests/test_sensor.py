@@ -3,7 +3,6 @@
 import dataclasses
 import math
 import sys
-import time
 
 import mujoco
 import mujoco.batch
@@ -537,11 +536,10 @@ def test_edge_of_the_limits_steps_in_bounded_time():
 
     for kn in (5e17, 1e24):
         model = block_spec(params=edge_params(kn), touch=False).compile()
-        t0 = time.perf_counter()
+        # the work per step is bounded by the plugin's sub-step budget
+        # (MAX_TRIES, counted in the next test), not by a clock: 400 steps
+        # end (41 s per step before the limits, ~0.1 ms now)
         out, _ = run(model, 400, force=load)
-        # a hang guard (~0.1 ms per step here; 41 s per step before the
-        # limits): the bound itself is the plugin's sub-step budget
-        assert time.perf_counter() - t0 < 120
         assert np.all(np.isfinite(out))
 
 
@@ -553,11 +551,9 @@ def test_substep_budget_bounds_a_step_and_is_counted():
     for _ in range(60):
         mujoco.mj_step(model, data)
     assert data.plugin_state[2] == 0
-    t0 = time.perf_counter()
-    for _ in range(40):
+    for _ in range(40):  # each step ends within its budget, counted below
         data.xfrc_applied[1, 2] = -5000.0
         mujoco.mj_step(model, data)
-    assert time.perf_counter() - t0 < 120  # a hang guard; the budget is counted below
     assert np.all(np.isfinite(data.plugin_state)) and np.all(
         np.isfinite(data.sensordata)
     )

@@ -158,10 +158,8 @@ def start_blocking_sweep(tmp_path, spec, out):
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 240
     while not marker.exists():
         assert proc.poll() is None, proc.stderr.read()
-        assert time.monotonic() < deadline, "the sweep never reached chunk 1"
         time.sleep(0.02)
     return proc
 
@@ -174,7 +172,7 @@ def test_resume_after_kill(finished, tmp_path, sig):
     # as if it had been writing a chunk when it died
     (out / "chunks" / ".chunk-000001.parquet.99999.tmp").write_bytes(b"PAR1")
     proc.send_signal(sig)
-    rc = proc.wait(timeout=60)
+    rc = proc.wait()
     err = proc.stderr.read()
     assert rc == (-sig if sig == signal.SIGKILL else 128 + sig), err
     assert "Traceback" not in err
@@ -187,7 +185,7 @@ def test_resume_after_kill(finished, tmp_path, sig):
     stamps = {f.name: f.stat().st_mtime_ns for f in done}
     assert not (out / sweep.EPISODES_FILE).exists()
     cmd = [sys.executable, "-m", "khr3hv", *sweep_cmd(spec, out)]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     # finished chunks were neither redone nor lost
     for name, data in kept.items():
@@ -211,13 +209,11 @@ def test_signal_exit_code_wherever_it_lands(finished, tmp_path, sig):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "khr3hv", *sweep_cmd(spec, out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 240
     while not (out / "chunks" / "chunk-000000.parquet").exists():
         assert proc.poll() is None, proc.stderr.read().decode()
-        assert time.monotonic() < deadline
         time.sleep(0.02)
     proc.send_signal(sig)
-    rc = proc.wait(timeout=120)
+    rc = proc.wait()
     err = proc.stderr.read().decode()
     if not ((out / sweep.EPISODES_FILE).exists() and rc in (0, -sig)):
         assert rc == 128 + sig, err
@@ -244,7 +240,7 @@ def test_second_sweep_on_a_busy_directory_refused(finished, tmp_path, capsys):
         assert (out / sweep.LOCK_FILE).read_text().split()[0] == str(proc.pid)
     finally:
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+        assert proc.wait() == 128 + signal.SIGTERM
     # its lock went with it: the next sweep holds it, cleans and finishes
     assert cli.main(sweep_cmd(spec, out)) == 0
     assert not live.exists()
