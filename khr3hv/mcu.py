@@ -107,7 +107,8 @@ class MCU:
     def quantize(self, v: np.ndarray) -> np.ndarray:
         c = self.config
         counts = np.floor(np.asarray(v, dtype=float) / c.lsb)
-        return np.minimum(np.maximum(counts, 0), c.levels - 1).astype(np.int64)
+        np.minimum(np.maximum(counts, 0, out=counts), c.levels - 1, out=counts)
+        return counts.astype(np.int64)
 
     def to_volts(self, counts: np.ndarray) -> np.ndarray:
         return np.asarray(counts, dtype=float) * self.config.lsb
@@ -121,8 +122,5 @@ class MCU:
             )
         if self.config.noise > 0:
             v = v + self._noise.draw()
-        c = self.config
-        counts = np.floor(v / c.lsb)
-        np.minimum(np.maximum(counts, 0, out=counts), c.levels - 1, out=counts)
-        counts = counts.astype(np.int64)  # as quantize()
-        return counts, counts * c.lsb
+        counts = self.quantize(v)
+        return counts, self.to_volts(counts)

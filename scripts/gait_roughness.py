@@ -51,9 +51,7 @@ def main() -> None:
     combos = [(c, b) for c in a.controllers for b in a.balance]
     rate = {k: [] for k in combos}
     for amp in a.amplitudes:
-        ground = terrains.replace(
-            base, amplitude=amp * 1e-3, height_range=max(0.02, 6 * amp * 1e-3)
-        )
+        ground = paper.rough_ground(amp, a.preset)
         for ctl, bal in combos:
             cfg = paper.gait_config(ground, ctl, bal, a.duration)
             m = episode.run(cfg, seeds=range(a.seeds), nthread=a.nthread).metrics

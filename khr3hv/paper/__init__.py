@@ -29,6 +29,7 @@ from khr3hv.paper.runs import (
     combinations,
     gait_config,
     half_rate,
+    rough_ground,
     roughness,
 )
 
@@ -51,6 +52,7 @@ __all__ = [
     "half_rate",
     "report",
     "reproduce",
+    "rough_ground",
     "roughness",
     "touchdown_windows",
 ]

@@ -143,6 +143,18 @@ def walk_log(runner: Runner, seed: int):
     return runner.run(cfg, [seed], trace=True)
 
 
+def rough_ground(rms_mm: float, preset: str = "non-smooth-hard"):
+    """The preset's height field with only its RMS height set [mm] (its
+    height range six RMS heights, at least 20 mm): the ground of the fall
+    rate against roughness."""
+    from khr3hv import terrains
+
+    rms = rms_mm * 1e-3
+    return terrains.replace(
+        terrains.get(preset), amplitude=rms, height_range=max(0.02, 6 * rms)
+    )
+
+
 def roughness(
     runner: Runner,
     size: Size,
@@ -151,14 +163,9 @@ def roughness(
 ) -> dict:
     """(controller, balance) -> fall rate at each RMS height of size.amplitudes
     on the preset's height field with only its RMS height varied."""
-    from khr3hv import terrains
-
-    base = terrains.get(preset)
     rate = {k: [] for k in combinations(controllers)}
     for amp in size.amplitudes:
-        ground = terrains.replace(
-            base, amplitude=amp * 1e-3, height_range=max(0.02, 6 * amp * 1e-3)
-        )
+        ground = rough_ground(amp, preset)
         for ctl, bal in rate:
             cfg = gait_config(ground, ctl, bal, size.rough_duration)
             m = runner.run(cfg, range(size.rough_seeds)).metrics

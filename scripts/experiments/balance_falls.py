@@ -17,8 +17,7 @@ import sys
 
 import numpy as np
 
-from khr3hv import controllers, episode, terrains
-from khr3hv.mcu import ADCConfig
+from khr3hv import controllers, episode, paper
 
 DURATION = 20.0
 LEFT = 0
@@ -36,16 +35,11 @@ def direction(zaxis, stance: int) -> str:
 
 
 def main() -> None:
-    rms = float(sys.argv[1]) * 1e-3
+    ground = paper.rough_ground(float(sys.argv[1]))
     seeds = range(*map(int, sys.argv[2].split(":")))
     over = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
-    ground = terrains.replace(
-        terrains.get("non-smooth-hard"), amplitude=rms, height_range=max(0.02, 6 * rms)
-    )
-    cfg = episode.EpisodeConfig(
-        terrain=ground,
-        duration=DURATION,
-        adc=ADCConfig(noise=0.005),
+    cfg = episode.replace(
+        paper.gait_config(ground, "table2", "imu", DURATION),
         controller_config={"balance": "imu", **over},
     )
     r = episode.run(cfg, seeds=seeds, nthread=2, trace=True)

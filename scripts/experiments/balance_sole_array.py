@@ -24,8 +24,7 @@ import sys
 import mujoco
 import numpy as np
 
-from khr3hv import controllers, episode, robot, scene, terrains
-from khr3hv.mcu import ADCConfig
+from khr3hv import controllers, episode, paper, robot, scene
 
 DURATION = 20.0
 LOADED = 0.3  # [N] on a point: it carries load
@@ -110,23 +109,14 @@ class CopTable2(controllers.Table2):
 
 
 def main() -> None:
-    rms = float(sys.argv[1]) * 1e-3
     seeds = range(*map(int, sys.argv[2].split(":")))
     cop = len(sys.argv) > 4
     if cop:
         CopTable2.k_roll, CopTable2.k_pitch = map(float, sys.argv[3:5])
         controllers.register("table2-cop", controllers.Table2Config)(CopTable2)
     scene.build_model = build_model  # episode.run builds through it
-    ground = terrains.replace(
-        terrains.get("non-smooth-hard"), amplitude=rms, height_range=max(0.02, 6 * rms)
-    )
-    cfg = episode.EpisodeConfig(
-        terrain=ground,
-        duration=DURATION,
-        adc=ADCConfig(noise=0.005),
-        controller="table2-cop" if cop else "table2",
-        controller_config={"balance": "imu"},
-    )
+    ground = paper.rough_ground(float(sys.argv[1]))
+    cfg = paper.gait_config(ground, "table2-cop" if cop else "table2", "imu", DURATION)
     ticks = []  # (phase, stance, point forces (nsim, 2, n))
     where = {}
 

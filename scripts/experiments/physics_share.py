@@ -8,26 +8,19 @@ line: "ground/episodes": [share, seconds outside Batch.step].
 """
 
 import json
+import sys
 import time
+from pathlib import Path
 
-import mujoco.batch
+sys.path.insert(0, str(Path(__file__).parents[1]))  # scripts/: the benchmark
+from bench_throughput import StepTimer  # noqa: E402
 
-from khr3hv import controllers, episode
+from khr3hv import controllers, episode  # noqa: E402
 
 
 def main() -> None:
     cc = controllers.make_config("table2", {"balance": "imu"})
     episode.run(episode.EpisodeConfig(duration=0.1, controller_config=cc))  # warm
-    spent, step = [0.0], mujoco.batch.Batch.step
-
-    def timed(batch, *a, **k):
-        t0 = time.perf_counter()
-        try:
-            return step(batch, *a, **k)
-        finally:
-            spent[0] += time.perf_counter() - t0
-
-    mujoco.batch.Batch.step = timed
     out = {}
     for ground in ("smooth-hard", "non-smooth-hard"):
         for nsim in (16, 1):
@@ -38,13 +31,13 @@ def main() -> None:
                 perturb_yaw=0,
                 controller_config=cc,
             )
-            spent[0] = 0.0
-            t0 = time.perf_counter()
-            episode.run(cfg, range(nsim), nthread=2)
-            wall = time.perf_counter() - t0
+            with StepTimer() as timer:
+                t0 = time.perf_counter()
+                episode.run(cfg, range(nsim), nthread=2)
+                wall = time.perf_counter() - t0
             out[f"{ground}/{nsim}"] = [
-                round(spent[0] / wall, 3),
-                round(wall - spent[0], 3),
+                round(timer.spent / wall, 3),
+                round(wall - timer.spent, 3),
             ]
     print(json.dumps(out))
 
