@@ -60,10 +60,13 @@ class BalanceFields:
     ankle_rate_gain: float = field(
         0.08, _gain(1.0, "s", "ankle per rad/s of tilt rate")
     )
-    # [rad/rad] and [s] on hip roll: half the ankle's, OP3's ratio
-    hip_tilt_gain: float = field(0.5, _gain(5.0, "rad/rad", "hip roll per rad of roll"))
+    # [rad/rad] and [s] on hip roll: the ankle's. In single support the
+    # stance ankle roll sits at its joint limit (the weight shift uses its
+    # whole range), so a roll towards the swing foot is the hip's alone;
+    # OP3's half (0.5, 0.04 s) fell more (docs/experiments/balance.md)
+    hip_tilt_gain: float = field(1.0, _gain(5.0, "rad/rad", "hip roll per rad of roll"))
     hip_rate_gain: float = field(
-        0.04, _gain(1.0, "s", "hip roll per rad/s of roll rate")
+        0.08, _gain(1.0, "s", "hip roll per rad/s of roll rate")
     )
     # [1/s] rad of ankle roll per rad s of roll error while the gait waits
     # for its gate (hip roll: half), leaking away over leak_time otherwise:

@@ -7,7 +7,7 @@ field (terrains.replace(t, seed=s)) and the initial torso offset/heading
 On the smooth presets the gait is held to no fall and a speed floor. On the
 non-smooth presets the paper's table2 alone is not fall-free (docs/gait.md);
 what is checked there is the paper's argument, measured: the sensor-paced
-gait falls less often than the same primitive on a clock, and still walks.
+gait falls less often than the same primitive on a clock and gets further.
 With the IMU balance layer (its step adapted to the ground) the same seeds
 walk both non-smooth presets without a fall or a stall, and smooth ground
 faster.
@@ -46,9 +46,9 @@ def test_table2_with_the_imu_walks_every_ground(terrain):
     m = r.metrics
     assert not m["fell"].any() and not m["diverged"].any(), r.per_episode()
     speed = m["distance_m"] / DURATION
-    # no stall (below 0.02 m/s counts as one; 0.023-0.035 measured); smooth
-    # ground at the pace of the layer's calm 55 mm steps (0.050-0.055 m/s
-    # measured, 0.045-0.055 over seeds 0..39)
+    # no stall (below 0.02 m/s counts as one; 0.021-0.038 measured); smooth
+    # ground at the pace of the layer's calm 55 mm steps (0.049-0.057 m/s
+    # measured, 0.047-0.055 over seeds 0..39)
     floor = 0.045 if terrain.startswith("smooth") else 0.02
     assert (speed >= floor).all(), speed
 
@@ -73,13 +73,25 @@ def test_sensors_beat_the_clock_on_rough_ground(terrain):
     sensed, clock = _run(terrain, "table2"), _run(terrain, "open-loop")
     falls = int(sensed.metrics["fell"].sum()), int(clock.metrics["fell"].sum())
     assert falls[0] < falls[1], falls
-    speed = sensed.metrics["distance_m"] / DURATION
-    assert np.median(speed) >= 0.02, speed
-    # the walk is on the bumps: past the 5 cm flat start in every episode
+    # and gets further (medians 0.39 / 0.33 m on non-smooth-hard, where
+    # table2 alone falls in 4 of these 5 seeds; means over 40 seeds 0.64 /
+    # 0.22 m)
+    far = sensed.metrics["distance_m"], clock.metrics["distance_m"]
+    assert np.median(far[0]) > np.median(far[1]), far
+    # the walk is on the bumps: past the 5 cm flat start
     assert (sensed.metrics["distance_m"] > 0.1).sum() >= 3, sensed.per_episode()
-    # sensor pacing: rough ground takes longer per step than smooth ground
-    smooth = _run("smooth-hard", "table2").metrics["mean_step_s"]
-    assert np.nanmean(sensed.metrics["mean_step_s"]) > np.mean(smooth)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("terrain", ["non-smooth-hard", "non-smooth-soft"])
+def test_sensor_pacing_takes_longer_steps_on_rough_ground(terrain):
+    """The paper's claim, with the gait that walks these seeds without a
+    fall (table2 + imu; table2 alone falls in 3-4 of these 5 seeds, and a
+    fall cuts its steps short): the sensors wait longer on the bumps."""
+    rough = _run(terrain, "table2", "imu").metrics["mean_step_s"]
+    smooth = _run("smooth-hard", "table2", "imu").metrics["mean_step_s"]
+    # 0.92 and 1.05 s against 0.91 s measured
+    assert np.mean(rough) > np.mean(smooth), (rough, smooth)
 
 
 @pytest.mark.slow
