@@ -17,9 +17,9 @@ HARD = dict(stiffness=1e5, damping=750.0, plate_mass=0.5)
 SOFT = dict(stiffness=5e3, damping=500.0, plate_mass=0.5)
 ROUGH = dict(amplitude=0.002, correlation_length=0.03, cell_size=0.005)
 # ground ahead of the robot: 1.75 m of it for a 20 s walk, and 1 m to
-# either side: on bumps the walk turns (its heading changed by 25 deg on
-# average in 18 s, up to 60 deg), and on a 0.6 m wide ground most of its
-# falls were walks off the edge (docs/terrains.md)
+# either side: on bumps the walk turns (its heading changed by 16 deg on
+# average in 20 s, up to 85 deg; |y| reached 0.32 m), and on a 0.6 m wide
+# ground most of its falls were walks off the edge (docs/terrains.md)
 AHEAD = dict(extent=(2.0, 2.0), center=(0.8, 0.0))
 
 PRESETS: dict[str, Callable[[], Terrain]] = {

@@ -2,7 +2,8 @@
 ground made WIDTH [m] wide (y), for DURATION [s]; per fall, the torso's
 y 1 s before it and its distance to the edge, then a tally. The walk turns
 on the bumps, so on a ground narrower than its drift a "fall" can be a
-walk off the edge (docs/experiments/balance.md, docs/terrains.md).
+walk off the edge (docs/experiments/balance.md, docs/terrains.md). Also
+the standing walks' heading change at the end.
 
     .venv/bin/python scripts/experiments/ground_edge.py WIDTH DURATION FIRST:STOP
 
@@ -28,11 +29,13 @@ def main() -> None:
         paper.gait_config(ground, "table2", "imu", duration),
         controller_config={"balance": "imu", "n_steps": math.ceil(2.5 * duration)},
     )
-    xy = []
+    xy, heading = [], []
 
     def on_tick(tick):
         body = tick.batch.model.body(robot.TORSO_BODY).id
         xy.append(tick.batch.bind("xpos")[:, body, :2].copy())
+        rot = tick.batch.bind("xmat")[:, body].reshape(-1, 3, 3)
+        heading.append(np.degrees(np.arctan2(rot[:, 1, 0], rot[:, 0, 0])))
 
     r = episode.run(cfg, seeds=seeds, nthread=2, on_tick=on_tick)
     xy, m = np.array(xy), r.metrics
@@ -52,9 +55,12 @@ def main() -> None:
         )
     up = ~m["fell"]
     ymax = np.abs(xy[-1, up, 1]).max() if up.any() else math.nan
+    turn = np.abs(heading[-1][up] - heading[0][up])
     print(
         f"falls {int(m['fell'].sum())}/{len(seeds)}, {near} of them within "
-        f"{NEAR:g} m of the edge; standing at the end: |y| up to {ymax:.3f} m"
+        f"{NEAR:g} m of the edge; standing at the end: |y| up to {ymax:.3f} m, "
+        f"heading changed by {turn.mean():.1f} deg on average, up to "
+        f"{turn.max():.1f} deg"
     )
 
 
