@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -107,6 +108,40 @@ class EpisodeResult:
             "mean_step_s": float(np.nanmean(m["mean_step_s"])),
             "mean_transit_delay_s": float(np.nanmean(m["mean_transit_delay_s"])),
         }
+
+
+# [m] an episode whose torso came this close to its ground's edge while
+# still up is warned of: a foot reaches past the edge from there (the sole's
+# outer edge is 0.09 m from the torso's mid-plane), a walk drifts sideways
+# on bumps, and on grounds too narrow for it most "falls" were walks off the
+# edge (docs/terrains.md). Checked every EDGE_EVERY ticks.
+EDGE_REACH = 0.1
+EDGE_EVERY = 10
+
+
+class GroundEdgeWarning(UserWarning):
+    """An episode's torso came within EDGE_REACH of its ground's edge while
+    the robot was up: a fall after it may be a walk off the ground."""
+
+
+def _ground_boxes(ts) -> tuple[np.ndarray, np.ndarray]:
+    """(nsim, 2) lower and upper x, y [m] of each episode's ground."""
+    c = np.array([t.center for t in ts], float)
+    h = np.array([t.extent for t in ts], float) / 2
+    return c - h, c + h
+
+
+def _warn_near_edge(seeds, edge: np.ndarray) -> None:
+    near = [s for s, d in zip(seeds, edge, strict=True) if d < EDGE_REACH]
+    if near:
+        warnings.warn(
+            GroundEdgeWarning(
+                f"seeds {near}: the torso came within {EDGE_REACH} m of the "
+                "ground's edge while up, so a fall may be a walk off the "
+                "ground; widen terrain.extent"
+            ),
+            stacklevel=3,
+        )
 
 
 def _plain(x):
@@ -305,6 +340,8 @@ def run(
 
     m = Metrics(nsim, v_ref, period)
     x_start = xpos[:, torso, 0].copy()
+    lo, hi = _ground_boxes(ts)
+    edge = np.full(nsim, np.inf)  # [m] the torso's least distance to it, up
     tr = {} if trace else None
     alive = np.ones(nsim, bool)
     diverged = np.zeros(nsim, bool)
@@ -332,6 +369,10 @@ def run(
             break
         ctrl[:] = u
         m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8], alive)
+        if k % EDGE_EVERY == 0:
+            xy = xpos[:, torso, :2]
+            d = np.minimum(xy - lo, hi - xy).min(1)
+            edge = np.where(m.fell | ~alive, edge, np.minimum(edge, d))
         if on_tick is not None:
             on_tick(Tick(k, t, batch, f, v, counts, ctl.state(), alive, imu_si))
         if tr is not None:
@@ -362,6 +403,7 @@ def run(
         if diverged.any():
             m.freeze(diverged & alive)
         alive &= ~diverged
+    _warn_near_edge(seeds, edge)
     metrics = m.finish(x_start, xpos[:, torso, 0])
     metrics["diverged"] = diverged
     metrics["error"] = errors

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _common import EPISODE_METRICS
 
-from khr3hv import episode, robot
+from khr3hv import episode, robot, terrains
 from khr3hv.mcu import ADCConfig
 
 
@@ -247,3 +247,21 @@ def test_open_loop_has_no_threshold_but_is_measured_like_table2():
     assert episode.metric_v_ref(controllers.Table2Config(v_ref=0.7)) == 0.7
     with pytest.raises(ScenarioError, match="no v_ref"):
         resolve(None, controller="open-loop", v_ref=0.7)
+
+
+def test_a_walk_off_the_ground_is_warned_of():
+    """A ground shorter than the walk: the robot walks off its front edge
+    (0.25 m ahead) within 10 s, and the run says so; the first second of
+    the same walk (its torso 0.2 m or more inside) says nothing."""
+    import warnings
+
+    ground = terrains.replace(
+        terrains.get("smooth-hard"), extent=(0.5, 0.6), center=(0.0, 0.0)
+    )
+    cfg = episode.EpisodeConfig(terrain=ground, duration=10.0)
+    with pytest.warns(episode.GroundEdgeWarning, match=r"seeds \[0\]: .*extent"):
+        r = episode.run(cfg, seeds=[0])
+    assert r.metrics["distance_m"][0] > 0.2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        episode.run(episode.replace(cfg, duration=1.0), seeds=[0])
