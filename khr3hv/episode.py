@@ -124,24 +124,33 @@ class GroundEdgeWarning(UserWarning):
     the robot was up: a fall after it may be a walk off the ground."""
 
 
-def _ground_boxes(ts) -> tuple[np.ndarray, np.ndarray]:
-    """(nsim, 2) lower and upper x, y [m] of each episode's ground."""
-    c = np.array([t.center for t in ts], float)
-    h = np.array([t.extent for t in ts], float) / 2
-    return c - h, c + h
+class _EdgeWatch:
+    """The torso's least distance [m] to each episode's ground edge while
+    the robot is up, sampled every EDGE_EVERY ticks; warn() names the seeds
+    that came within EDGE_REACH."""
 
+    def __init__(self, ts):
+        c = np.array([t.center for t in ts], float)
+        h = np.array([t.extent for t in ts], float) / 2
+        self.lo, self.hi = c - h, c + h
+        self.least = np.full(len(ts), np.inf)
 
-def _warn_near_edge(seeds, edge: np.ndarray) -> None:
-    near = [s for s, d in zip(seeds, edge, strict=True) if d < EDGE_REACH]
-    if near:
-        warnings.warn(
-            GroundEdgeWarning(
-                f"seeds {near}: the torso came within {EDGE_REACH} m of the "
-                "ground's edge while up, so a fall may be a walk off the "
-                "ground; widen terrain.extent"
-            ),
-            stacklevel=3,
-        )
+    def update(self, k: int, xy: np.ndarray, up: np.ndarray) -> None:
+        if k % EDGE_EVERY == 0:
+            d = np.minimum(xy - self.lo, self.hi - xy).min(1)
+            self.least = np.where(up, np.minimum(self.least, d), self.least)
+
+    def warn(self, seeds) -> None:
+        near = [s for s, d in zip(seeds, self.least, strict=True) if d < EDGE_REACH]
+        if near:
+            warnings.warn(
+                GroundEdgeWarning(
+                    f"seeds {near}: the torso came within {EDGE_REACH} m of the "
+                    "ground's edge while up, so a fall may be a walk off the "
+                    "ground; widen terrain.extent"
+                ),
+                stacklevel=3,
+            )
 
 
 def _plain(x):
@@ -340,8 +349,7 @@ def run(
 
     m = Metrics(nsim, v_ref, period)
     x_start = xpos[:, torso, 0].copy()
-    lo, hi = _ground_boxes(ts)
-    edge = np.full(nsim, np.inf)  # [m] the torso's least distance to it, up
+    edge = _EdgeWatch(ts)
     tr = {} if trace else None
     alive = np.ones(nsim, bool)
     diverged = np.zeros(nsim, bool)
@@ -369,10 +377,7 @@ def run(
             break
         ctrl[:] = u
         m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8], alive)
-        if k % EDGE_EVERY == 0:
-            xy = xpos[:, torso, :2]
-            d = np.minimum(xy - lo, hi - xy).min(1)
-            edge = np.where(m.fell | ~alive, edge, np.minimum(edge, d))
+        edge.update(k, xpos[:, torso, :2], ~m.fell & alive)
         if on_tick is not None:
             on_tick(Tick(k, t, batch, f, v, counts, ctl.state(), alive, imu_si))
         if tr is not None:
@@ -403,7 +408,7 @@ def run(
         if diverged.any():
             m.freeze(diverged & alive)
         alive &= ~diverged
-    _warn_near_edge(seeds, edge)
+    edge.warn(seeds)
     metrics = m.finish(x_start, xpos[:, torso, 0])
     metrics["diverged"] = diverged
     metrics["error"] = errors

@@ -25,7 +25,7 @@ SEEDS = range(5)
 DURATION = 20.0
 
 
-@functools.cache  # smooth-hard's table2 run serves two tests
+@functools.cache  # a run serves every test that asks for it (smooth-hard + imu: two)
 def _run(terrain, controller, balance="none"):
     cfg = episode.EpisodeConfig(
         terrain=terrain,
