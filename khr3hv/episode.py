@@ -114,9 +114,15 @@ class EpisodeResult:
 # still up is warned of: a foot reaches past the edge from there (the sole's
 # outer edge is 0.09 m from the torso's mid-plane), a walk drifts sideways
 # on bumps, and on grounds too narrow for it most "falls" were walks off the
-# edge (docs/terrains.md). Checked every EDGE_EVERY ticks.
+# edge (docs/terrains.md). Checked every EDGE_EVERY ticks, while the torso
+# is within EDGE_TILT of upright: the walks stay within 11 deg with the
+# balance layer and 24 deg without it (non-smooth-hard, seeds 0..7, to 1 s
+# before a fall), while a robot tipping backwards over its heels reaches the
+# ground's back edge, 0.2 m behind the start, before it counts as fallen
 EDGE_REACH = 0.1
 EDGE_EVERY = 10
+EDGE_TILT = math.radians(25)
+_EDGE_ZZ = math.cos(EDGE_TILT)
 
 
 class GroundEdgeWarning(UserWarning):
@@ -126,8 +132,8 @@ class GroundEdgeWarning(UserWarning):
 
 class _EdgeWatch:
     """The torso's least distance [m] to each episode's ground edge while
-    the robot is up, sampled every EDGE_EVERY ticks; warn() names the seeds
-    that came within EDGE_REACH."""
+    the robot is up and its torso within EDGE_TILT of upright, sampled every
+    EDGE_EVERY ticks; warn() names the seeds that came within EDGE_REACH."""
 
     def __init__(self, ts):
         c = np.array([t.center for t in ts], float)
@@ -135,9 +141,12 @@ class _EdgeWatch:
         self.lo, self.hi = c - h, c + h
         self.least = np.full(len(ts), np.inf)
 
-    def update(self, k: int, xy: np.ndarray, up: np.ndarray) -> None:
+    def update(self, k: int, xy: np.ndarray, zz: np.ndarray, up: np.ndarray) -> None:
+        """xy (nsim, 2) the torso's position [m], zz (nsim,) the z
+        component of its z axis, up (nsim,) bool."""
         if k % EDGE_EVERY == 0:
             d = np.minimum(xy - self.lo, self.hi - xy).min(1)
+            up = up & (zz > _EDGE_ZZ)
             self.least = np.where(up, np.minimum(self.least, d), self.least)
 
     def warn(self, seeds) -> None:
@@ -377,7 +386,7 @@ def run(
             break
         ctrl[:] = u
         m.update(k, t, f, v, xpos[:, feet, 2], xpos[:, torso], xmat[:, torso, 8], alive)
-        edge.update(k, xpos[:, torso, :2], ~m.fell & alive)
+        edge.update(k, xpos[:, torso, :2], xmat[:, torso, 8], ~m.fell & alive)
         if on_tick is not None:
             on_tick(Tick(k, t, batch, f, v, counts, ctl.state(), alive, imu_si))
         if tr is not None:

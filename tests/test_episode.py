@@ -249,6 +249,29 @@ def test_open_loop_has_no_threshold_but_is_measured_like_table2():
         resolve(None, controller="open-loop", v_ref=0.7)
 
 
+def test_the_edge_watch_counts_a_walking_torso_only():
+    """Near the edge while up and upright: counted; the same place with the
+    torso tipped past EDGE_TILT, or fallen: not; and only every EDGE_EVERY
+    ticks."""
+    import math
+
+    ground = terrains.replace(
+        terrains.get("smooth-hard"), extent=(2.0, 2.0), center=(0.8, 0.0)
+    )
+    watch = episode._EdgeWatch([ground] * 3)
+    xy = np.array([[-0.15, 0.0]] * 3)  # 0.05 m inside the back edge
+    tipped = math.cos(episode.EDGE_TILT) - 0.01
+    zz = np.array([1.0, tipped, 1.0])
+    up = np.array([True, True, False])
+    watch.update(1, xy, zz, up)  # not a sampled tick
+    assert np.isinf(watch.least).all()
+    watch.update(0, xy, zz, up)
+    assert watch.least[0] == pytest.approx(0.05)
+    assert np.isinf(watch.least[1:]).all()
+    with pytest.warns(episode.GroundEdgeWarning, match=r"seeds \[7\]: "):
+        watch.warn([7, 8, 9])
+
+
 def test_a_walk_off_the_ground_is_warned_of():
     """A ground shorter than the walk: the robot walks off its front edge
     (0.25 m ahead) within 10 s, and the run says so; the first second of
