@@ -2,7 +2,8 @@
 noise; falls, episodes under 0.02 m/s, speed, and the torso's heading
 change |yaw| over the episode (standing episodes). With --split, per seed:
 where the heading changed (single or double support) and how much each
-foot turned while it carried more than 2 N (docs/experiments/balance.md).
+foot turned while it carried more than 2 N, and per gait phase its share
+of the time and of the heading's changes (docs/experiments/balance.md).
 
     .venv/bin/python scripts/experiments/heading_drift.py PRESET FIRST:STOP \\
         ['{"controller": "overrides"}'] [--split]
@@ -14,7 +15,7 @@ import time
 
 import numpy as np
 
-from khr3hv import episode, robot, terrains
+from khr3hv import controllers, episode, robot, terrains
 from khr3hv.mcu import ADCConfig
 
 DURATION = 20.0
@@ -40,7 +41,7 @@ def main() -> None:
         adc=ADCConfig(noise=0.005),
         controller_config=over,
     )
-    ids, yaws, forces = None, [], []
+    ids, yaws, forces, phases = None, [], [], []
 
     def hook(tick):
         nonlocal ids
@@ -50,6 +51,7 @@ def main() -> None:
             ids += [m.body(robot.FOOT_BODIES[s]).id for s in robot.SIDES]
         yaws.append(yaw(tick.batch.bind("xquat")[:, ids]))  # torso, left, right
         forces.append(tick.f_press.copy())
+        phases.append(tick.controller["phase"].copy())
 
     t0 = time.time()
     m = episode.run(cfg, seeds=seeds, on_tick=hook, nthread=2).metrics
@@ -67,6 +69,17 @@ def main() -> None:
     )
     if not split:
         return
+    dy_all = np.degrees(np.diff(y[:, up, 0], axis=0))
+    ph = np.stack(phases)[:-1][:, up]
+    total = np.abs(dy_all).sum()
+    for code, phase in enumerate(controllers.PHASES):
+        m = ph == code
+        if m.any():
+            net = np.abs(np.where(m, dy_all, 0.0).sum(0)).mean()
+            print(
+                f"  {phase:7s} time {m.mean():.2f}, heading changes "
+                f"{np.abs(dy_all[m]).sum() / total:.2f}, net {net:.1f} deg an episode"
+            )
     for i, seed in enumerate(seeds):
         dy = np.degrees(np.diff(y[:, i], axis=0))
         load = f[1:, i] > LOADED
