@@ -1,6 +1,6 @@
 """The walk's heading drift: `table2` + imu on a preset, 20 s, 5 mV ADC
-noise; falls, episodes under 0.02 m/s, speed, and the torso's heading
-change |yaw| over the episode (standing episodes). With --split, per seed:
+noise (paper.gait_config); falls, episodes under 0.02 m/s, speed, and the
+torso's heading change |yaw| over the episode (standing episodes). With --split, per seed:
 where the heading changed (single or double support) and how much each
 foot turned while it carried more than 2 N, and per gait phase its share
 of the time and of the heading's changes (docs/experiments/balance.md).
@@ -15,8 +15,7 @@ import time
 
 import numpy as np
 
-from khr3hv import controllers, episode, robot, terrains
-from khr3hv.mcu import ADCConfig
+from khr3hv import controllers, episode, paper, robot
 
 DURATION = 20.0
 LOADED = 2.0  # [N] a foot carries weight
@@ -34,12 +33,8 @@ def main() -> None:
     name, span = args[:2]
     seeds = list(range(*map(int, span.split(":"))))
     over = {"balance": "imu", **(json.loads(args[2]) if len(args) > 2 else {})}
-    cfg = episode.EpisodeConfig(
-        terrain=terrains.get(name),
-        controller="table2",
-        duration=DURATION,
-        adc=ADCConfig(noise=0.005),
-        controller_config=over,
+    cfg = episode.replace(
+        paper.gait_config(name, "table2", "imu", DURATION), controller_config=over
     )
     ids, yaws, forces, phases = None, [], [], []
 
@@ -73,12 +68,13 @@ def main() -> None:
     ph = np.stack(phases)[:-1][:, up]
     total = np.abs(dy_all).sum()
     for code, phase in enumerate(controllers.PHASES):
-        m = ph == code
-        if m.any():
-            net = np.abs(np.where(m, dy_all, 0.0).sum(0)).mean()
+        inside = ph == code
+        if inside.any():
+            net = np.abs(np.where(inside, dy_all, 0.0).sum(0)).mean()
             print(
-                f"  {phase:7s} time {m.mean():.2f}, heading changes "
-                f"{np.abs(dy_all[m]).sum() / total:.2f}, net {net:.1f} deg an episode"
+                f"  {phase:7s} time {inside.mean():.2f}, heading changes "
+                f"{np.abs(dy_all[inside]).sum() / total:.2f}, net {net:.1f} deg "
+                "an episode"
             )
     for i, seed in enumerate(seeds):
         dy = np.degrees(np.diff(y[:, i], axis=0))
