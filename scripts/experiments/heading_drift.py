@@ -1,9 +1,10 @@
 """The walk's heading drift: `table2` + imu on a preset, 20 s, 5 mV ADC
 noise (paper.gait_config); falls, episodes under 0.02 m/s, speed, and the
-torso's heading change |yaw| over the episode (standing episodes). With --split, per seed:
-where the heading changed (single or double support) and how much each
-foot turned while it carried more than 2 N, and per gait phase its share
-of the time and of the heading's changes (docs/experiments/balance.md).
+torso's heading change |yaw| over the episode (standing episodes). With
+--split, per gait phase its share of the time and of the heading's
+changes, and per seed where the heading changed (single or double
+support) and how much each foot turned while it carried more than 2 N
+(docs/experiments/balance.md).
 
     .venv/bin/python scripts/experiments/heading_drift.py PRESET FIRST:STOP \\
         ['{"controller": "overrides"}'] [--split]
