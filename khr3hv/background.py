@@ -10,15 +10,19 @@ the simulation's. The simulation's process only buffers each tick
 Two children, each forked with this process's imports (MuJoCo, numpy, the
 plugin): `recording` writes the Rerun log; `figures` imports matplotlib
 while the simulation runs and draws feet.png and legs_x.png when it ends,
-beside the other's last batches and flush. A process
-that has imported Rerun already runs Rerun's threads, which a fork must not
-copy: `available()` is then false and the caller writes the outputs itself
-(`scenario.execute` does).
+beside the other's last batches and flush. The figures child starts its
+import once the recording child has opened the log (two busy children
+beside the simulation would take a third of its core), and the recording
+child keeps pandas out (pyarrow would import it to check Rerun's lists:
+0.2-0.3 s of CPU). A process that has imported Rerun already runs Rerun's
+threads, which a fork must not copy: `available()` is then false and the
+caller writes the outputs itself (`scenario.execute` does).
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import pickle
 import queue
 import signal
@@ -55,14 +59,23 @@ class Background:
     def __init__(self, *, rerun: bool, plots: bool):
         self.rerun, self.plots = rerun, plots
         self._workers: dict[str, _Worker] = {}
+        # the figures child imports matplotlib once the recording child has
+        # imported Rerun and opened the log: three busy processes on two
+        # cores take the simulation's core from it a third of the time
+        ready = None
+        if rerun and plots:
+            ready = multiprocessing.get_context("fork").Pipe(duplex=False)
         try:
             if rerun:
-                self._workers["recording"] = _Worker(figures=False)
+                self._workers["recording"] = _Worker(figures=False, ready=ready)
             if plots:
-                self._workers["figures"] = _Worker(figures=True)
+                self._workers["figures"] = _Worker(figures=True, ready=ready)
         except BaseException:  # no half-started set: the caller writes them
             self.close()
             raise
+        finally:  # the children hold their ends
+            for end in ready or ():
+                end.close()
         self.log: _LogProxy | None = None
 
     def open(self, *, stream: dict[str, Any], log: dict[str, Any]) -> None:
@@ -117,12 +130,12 @@ class _Worker:
     """One forked child and the thread that sends it messages in order: the
     caller never waits for the pipe."""
 
-    def __init__(self, *, figures: bool):
+    def __init__(self, *, figures: bool, ready=None):
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, figures),
+            args=(child, figures, ready),
             name="khr3hv-outputs",
             daemon=True,
         )
@@ -188,22 +201,51 @@ class _LogProxy:
         self._worker.put(("log", "final", (t, torso_pos)))
 
 
-def _serve(conn, figures: bool) -> None:
+class _NoPandas:
+    """Makes pandas unimportable in the recording child. pyarrow imports it
+    (0.2-0.3 s of CPU on the core the simulation shares) the first time
+    Rerun converts a Python list, only to check whether that list is a
+    pandas object; the log never holds one. Raising ImportError here (not
+    a None in sys.modules, which Cython's import returns as the module)
+    is what pyarrow treats as pandas not installed."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "pandas" or name.startswith("pandas."):
+            raise ModuleNotFoundError(f"No module named {name!r} here", name=name)
+        return None
+
+
+def _serve(conn, figures: bool, ready) -> None:
+    """A child's loop. `ready`, a pipe (reader, writer) or None: the
+    recording child closes the writer once its log is open (or cannot be);
+    the figures child waits for the reader's end of file before its import,
+    or for a message from the parent (finish(), or the parent gone)."""
     # the parent handles Ctrl-C and ends this process; failures are sent to
     # it, not printed here
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    reader = writer = None
+    if ready is not None:  # each child keeps the end it uses
+        reader, writer = ready
+        (writer if figures else reader).close()
+    if not figures:
+        sys.meta_path.insert(0, _NoPandas())
     error: BaseException | None = None
     rec = log = None
     try:  # the imports, while the parent builds the model
         from khr3hv.recording.log import RerunLog, open_stream
 
         if figures:
+            if reader is not None:
+                multiprocessing.connection.wait([conn, reader])
+                reader.close()
             from khr3hv import plots
 
             plots.backend()
     except BaseException as e:
         error = e
+    if error is not None and writer is not None and not figures:
+        writer.close()  # no log will be opened
     while True:
         try:
             msg = conn.recv()
@@ -216,8 +258,12 @@ def _serve(conn, figures: bool) -> None:
             continue  # reported at finish
         try:
             if msg[0] == "open":
-                rec = open_stream(**msg[1])
-                log = RerunLog(rec, **msg[2])
+                try:
+                    rec = open_stream(**msg[1])
+                    log = RerunLog(rec, **msg[2])
+                finally:
+                    if writer is not None:
+                        writer.close()
             else:
                 getattr(log, msg[1])(*msg[2])
         except BaseException as e:

@@ -117,3 +117,41 @@ def test_a_child_that_dies_is_one_error(tmp_path):
     finally:
         bg.close()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_figures_child_does_not_wait_for_a_log_never_opened(tmp_path):
+    # with both children the figures child imports matplotlib once the log
+    # is open; finish() without open() must not leave it waiting
+    bg = background.Background(rerun=True, plots=True)
+    try:
+        paths, warnings = bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7})
+    finally:
+        bg.close()
+    assert [p.name for p in paths] == ["feet.png", "legs_x.png"] and warnings == []
+
+
+def test_without_pandas_rerun_still_builds_the_viewer_layout():
+    # the recording child makes pandas unimportable (pyarrow would import
+    # it only to check Rerun's lists); the layout, its camera included, must
+    # build without a warning and pandas stay out
+    code = (
+        "import sys, warnings; warnings.simplefilter('error'); "
+        "from khr3hv import background; "
+        "sys.meta_path.insert(0, background._NoPandas()); "
+        "import pyarrow as pa; from khr3hv.recording.layout import blueprint; "
+        "import rerun.blueprint as rrb; blueprint(); "
+        "e = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[1, 2, 3]); "
+        "print(e.kind.pa_array.to_pylist(), e.position.pa_array.to_pylist(), "
+        "'pandas' in sys.modules, pa.array([1.5, 2.5]).to_pylist())"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [
+        "[2]",
+        "[[1.0,",
+        "2.0,",
+        "3.0]]",
+        "False",
+        "[1.5,",
+        "2.5]",
+    ]
