@@ -9,8 +9,9 @@ the simulation's. The simulation's process only buffers each tick
 
 Two children, each forked with this process's imports (MuJoCo, numpy, the
 plugin): `recording` writes the Rerun log; `figures` imports matplotlib
-while the simulation runs and draws feet.png and legs_x.png when it ends,
-beside the other's last batches and flush. The figures child starts its
+and lays out feet.png and legs_x.png while the simulation runs
+(plots.prepare) and draws them when it ends, beside the other's last
+batches and flush. The figures child starts its
 import once the recording child has opened the log (two busy children
 beside the simulation would take a third of its core), and the recording
 child keeps pandas out (pyarrow would import it to check Rerun's lists:
@@ -231,7 +232,7 @@ def _serve(conn, figures: bool, ready) -> None:
     if not figures:
         sys.meta_path.insert(0, _NoPandas())
     error: BaseException | None = None
-    rec = log = None
+    rec = log = prepared = None
     try:  # the imports, while the parent builds the model
         from khr3hv.recording.log import RerunLog, open_stream
 
@@ -241,7 +242,7 @@ def _serve(conn, figures: bool, ready) -> None:
                 reader.close()
             from khr3hv import plots
 
-            plots.backend()
+            prepared = plots.prepare()
     except BaseException as e:
         error = e
     if error is not None and writer is not None and not figures:
@@ -252,7 +253,7 @@ def _serve(conn, figures: bool, ready) -> None:
         except EOFError:  # the parent is gone
             return
         if msg[0] == "finish":
-            conn.send(_finish(error, rec, msg[1], msg[2]))
+            conn.send(_finish(error, rec, msg[1], msg[2], prepared))
             return
         if error is not None:
             continue  # reported at finish
@@ -270,7 +271,7 @@ def _serve(conn, figures: bool, ready) -> None:
             error = e
 
 
-def _finish(error, rec, job, flush_timeout) -> tuple:
+def _finish(error, rec, job, flush_timeout, prepared=None) -> tuple:
     warnings: list[str] = []
     paths: list[Path] = []
     if error is None:
@@ -279,7 +280,7 @@ def _finish(error, rec, job, flush_timeout) -> tuple:
                 from khr3hv import plots
 
                 a, out_dir, kw, only = job
-                paths = plots.plot_run(a, out_dir, **kw, only=only)
+                paths = plots.plot_run(a, out_dir, **kw, only=only, prepared=prepared)
             if rec is not None:
                 # an unreachable viewer must not hang the run; the file is local
                 try:

@@ -52,8 +52,11 @@ def test_children_write_what_the_run_writes_itself(tmp_path):
     assert fa.keys() == fb.keys() and "/world/contacts:Arrows3D:vectors" in fa
     for k in fa:
         assert fa[k] == fb[k], k
+    # the children draw on figures laid out ahead (plots.prepare): the
+    # same bytes as drawn from scratch
     for f in ("feet.png", "legs_x.png"):
         assert (a / f).stat().st_size > 10_000
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
 
 
 def _plain(v):
