@@ -7,8 +7,11 @@ the variants alternated so that a drift of the machine's speed hits all.
 - the same pair at 0.01 s simulated: the start-up (imports, model build,
   the plugin, the outputs' fixed cost), and its share of the full run.
 
-Prints the median and best of `--repeats` runs and the median of the
-paired ratios.
+Prints the median and best of `--repeats` runs, the median time inside
+the simulation loop (summary.json's `wall_time_s`: the outputs' children
+share the cores with it) and the rest of the process's time (start-up,
+and with the outputs the figures drawn after the last tick), and the
+median of the paired ratios.
 
     python scripts/bench_rerun.py [--duration 10] [--repeats 5] [--terrain smooth-hard]
 """
@@ -16,6 +19,7 @@ paired ratios.
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import statistics
 import subprocess
@@ -30,7 +34,8 @@ def khr3hv() -> list[str]:
     return [str(exe)] if exe.exists() else [shutil.which("khr3hv") or "khr3hv"]
 
 
-def timed(args: list[str], out: Path) -> float:
+def timed(args: list[str], out: Path) -> tuple[float, float]:
+    """(the process's wall time, the simulation loop's) [s]"""
     t0 = time.perf_counter()
     subprocess.run(
         [*khr3hv(), "run", *args, "--quiet", "--force", "--out", str(out)],
@@ -38,7 +43,8 @@ def timed(args: list[str], out: Path) -> float:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    return wall, json.loads((out / "summary.json").read_text())["wall_time_s"]
 
 
 def main() -> None:
@@ -55,19 +61,26 @@ def main() -> None:
         "start-up, no outputs": ["--duration", "0.01", *plain],
     }
     times: dict[str, list[float]] = {k: [] for k in variants}
+    sims: dict[str, list[float]] = {k: [] for k in variants}
     with tempfile.TemporaryDirectory() as d:
         for _ in range(a.repeats):
             for name, extra in variants.items():
                 args = ["--terrain", a.terrain, "--duration", str(a.duration), *extra]
-                times[name].append(timed(args, Path(d) / "run"))
+                wall, sim = timed(args, Path(d) / "run")
+                times[name].append(wall)
+                sims[name].append(sim)
     print(
         f"`khr3hv run`, {a.terrain}, table2, {a.duration:g} s simulated, "
         f"{a.repeats} alternated runs of each"
     )
-    print("| variant | median s | best s |")
-    print("|---|---|---|")
+    print("| variant | median s | best s | simulation loop s | the rest s |")
+    print("|---|---|---|---|---|")
     for name, ts in times.items():
-        print(f"| {name} | {statistics.median(ts):.2f} | {min(ts):.2f} |")
+        rest = [t - s for t, s in zip(ts, sims[name], strict=True)]
+        print(
+            f"| {name} | {statistics.median(ts):.2f} | {min(ts):.2f} "
+            f"| {statistics.median(sims[name]):.2f} | {statistics.median(rest):.2f} |"
+        )
 
     def paired(x: str, y: str) -> float:
         return statistics.median(p / q for p, q in zip(times[x], times[y], strict=True))
