@@ -14,6 +14,7 @@ paper's Fig. 2b: ground mass m_g on spring k_g, under each foot).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Sequence
@@ -51,6 +52,7 @@ MIN_PLATE_MASS = 0.1
 SOLE_BODY_MASS = 1e-5
 PLATE_THICKNESS = 0.02  # [m] of flat ground boxes below z = 0
 PREFIX = "terrain_"
+HFIELD = f"{PREFIX}hfield"  # the height field and its geom
 
 
 # the items of the (x, y) pairs
@@ -75,6 +77,9 @@ class Terrain:
 
     kind: ClassVar[str] = "terrain"
     seeded: ClassVar[bool] = False  # does the geometry depend on `seed`?
+    # does `seed` change only the heights (a model built on another seed is
+    # reseed_model's copy)?
+    seed_sets_heights: ClassVar[bool] = False
     stiffness: float | None = field(
         None,
         OrNone(float, 10.0, 1e6, unit="N/m", help="k_g under one foot; None: rigid"),
@@ -249,21 +254,17 @@ class _Builder:
         del zrange  # validated in the config; the data's own span is used
         t = self.t
         ny, nx = heights.shape
-        name = f"{PREFIX}hfield"
-        # MuJoCo normalises elevation data to [0, 1]: span it exactly
-        lo, hi = float(heights.min()), float(heights.max())
-        span = max(hi - lo, 1e-9)
-        data = (heights - lo) / span
+        data, lo, span = _hfield_data(heights)
         self.spec.add_hfield(
-            name=name,
+            name=HFIELD,
             nrow=ny,
             ncol=nx,
-            size=[t.extent[0] / 2, t.extent[1] / 2, span, PLATE_THICKNESS],
-            userdata=data.ravel().astype(np.float32).tolist(),
+            size=_hfield_size(t, span),
+            userdata=data.tolist(),
         )
         pos = [t.center[0], t.center[1], lo]
         g = self._geom(
-            body, name, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=name
+            body, HFIELD, mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=HFIELD
         )
         g.solref = list(HFIELD_SOLREF)
         g.conaffinity = HFIELD_AFFINITY
@@ -290,6 +291,65 @@ _NQ = {
     mujoco.mjtJoint.mjJNT_SLIDE: 1,
     mujoco.mjtJoint.mjJNT_HINGE: 1,
 }
+
+
+def _hfield_data(heights: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """(elevation data as the model holds it: in [0, 1], float32, row-major;
+    the lowest height [m]; the span [m]) of heights (ny, nx) [m]. MuJoCo
+    normalises elevation data to [0, 1]: this spans it exactly."""
+    lo, hi = float(heights.min()), float(heights.max())
+    span = max(hi - lo, 1e-9)
+    return ((heights - lo) / span).ravel().astype(np.float32), lo, span
+
+
+def _hfield_size(t: Terrain, span: float) -> list[float]:
+    return [t.extent[0] / 2, t.extent[1] / 2, span, PLATE_THICKNESS]
+
+
+def reseed_model(model: mujoco.MjModel, t: Terrain) -> mujoco.MjModel | None:
+    """A copy of `model` with the height field of `t`, where `model` was built
+    on a ground that differs from `t` only in its seed and `t`'s seed sets
+    only its heights (`seed_sets_heights`): the model that building on `t`
+    gives, byte for byte, without compiling it again. None where `model` has
+    no height field of this package's or other geoms share its body (their
+    bounding volume would need the compiler). The model's statistic is
+    kept: in a scene that does not set its centre and extent (the
+    package's scene.xml does) the compiler takes them from the geometry,
+    the ground's included, and the copy differs there (make_batch checks).
+
+    The compiler derives nothing else from the heights than the field's
+    span: the data, the field's size, its geom's position, and the geom's
+    size, box, bounding radius and its body's bounding volume, which are
+    taken from a compile of the field alone (four vertices)."""
+    hf = t.heights()
+    h = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, HFIELD)
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, HFIELD)
+    if hf is None or h < 0 or g < 0:
+        return None
+    b = model.geom_bodyid[g]
+    if model.body_geomnum[b] != 1 or model.body_bvhnum[b] != 1:
+        return None
+    data, lo, span = _hfield_data(hf[0])
+    adr, n = model.hfield_adr[h], model.hfield_nrow[h] * model.hfield_ncol[h]
+    if data.size != n:
+        return None
+    alone = mujoco.MjSpec()
+    alone.add_hfield(
+        name=HFIELD, nrow=2, ncol=2, size=_hfield_size(t, span), userdata=[0, 1, 0, 1]
+    )
+    pos = [*model.geom_pos[g, :2], lo]
+    alone.worldbody.add_geom(
+        name=HFIELD, type=mujoco.mjtGeom.mjGEOM_HFIELD, pos=pos, hfieldname=HFIELD
+    )
+    one = alone.compile()
+    m = copy.copy(model)
+    m.hfield_data[adr : adr + n] = data
+    m.hfield_size[h] = one.hfield_size[0]
+    m.geom_pos[g] = one.geom_pos[0]
+    for name in ("geom_size", "geom_aabb", "geom_rbound"):
+        getattr(m, name)[g] = getattr(one, name)[0]
+    m.bvh_aabb[model.body_bvhadr[b]] = one.bvh_aabb[0]
+    return m
 
 
 def _pad_keyframes(spec: mujoco.MjSpec, new: set[str]) -> None:

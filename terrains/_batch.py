@@ -11,7 +11,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from ._base import Terrain, replace
+from ._base import Terrain, replace, reseed_model
 from ._registry import get
 
 
@@ -28,6 +28,14 @@ def make_batch(
     those fields are expanded on the first model; otherwise (other height
     fields, geometry) each simulation gets its own model via set_models, which
     needs the same sizes (same kind and grid; all rigid or all compliant).
+
+    Grounds that differ only in the seed of a kind whose seed sets only its
+    heights (`rough`) are built twice: the first, and the second, which must
+    be the first's model with its height field (reseed_model) to the byte;
+    the other seeds' models are then made that way, without compiling. A
+    builder that uses the seed otherwise, or a scene whose statistic
+    (centre, extent) follows the ground, fails that check and every ground
+    is built.
     """
     terrains = [get(c) for c in configs]
     if not terrains:
@@ -38,13 +46,38 @@ def make_batch(
     first: dict[str, Terrain] = {}
     for k, t in zip(keys, terrains, strict=True):
         first.setdefault(k, t)
+    # the ground whose model each distinct ground's is made from: itself, or
+    # the first of those that differ from it only in a heights-only seed
+    lead: dict[str, str] = {}
+    family: dict[str, str] = {}
+    for k, t in first.items():
+        f = repr(replace(t, seed=0)) if t.seed_sets_heights else k
+        lead[k] = family.setdefault(f, k)
     workers = min(len(first), nthread or os.cpu_count() or 1)
-    if workers > 1:
+    pool = ThreadPoolExecutor(workers) if workers > 1 else None
+    try:
+        rest = [k for k in first if lead[k] != k]
+        check: dict[str, str] = {}  # a lead -> the other ground built to check
+        for k in rest:
+            check.setdefault(lead[k], k)
         # MuJoCo's compiler releases the GIL: the builds run side by side
-        with ThreadPoolExecutor(workers) as pool:
-            built = dict(zip(first, pool.map(build_model, first.values()), strict=True))
-    else:
-        built = {k: build_model(t) for k, t in first.items()}
+        todo = [k for k in first if lead[k] == k] + list(check.values())
+        made = _map(pool, build_model, [first[k] for k in todo])
+        built = dict(zip(todo, made, strict=True))
+        ok = {
+            k: _same(reseed_model(built[k], first[c]), built[c])
+            for k, c in check.items()
+        }
+
+        def reseeded(k: str) -> mujoco.MjModel:
+            m = reseed_model(built[lead[k]], first[k]) if ok[lead[k]] else None
+            return m if m is not None else build_model(first[k])
+
+        todo = [k for k in rest if k not in built]
+        built.update(zip(todo, _map(pool, reseeded, todo), strict=True))
+    finally:
+        if pool is not None:
+            pool.shutdown()
     models = [built[k] for k in keys]
     base = models[0]
     batch = mujoco.batch.Batch(base, len(models), nthread, **batch_kw)
@@ -57,6 +90,20 @@ def make_batch(
     else:
         batch.set_models(models)
     return batch
+
+
+def _same(a: mujoco.MjModel | None, b: mujoco.MjModel) -> bool:
+    """Whether two models hold the same bytes (every array, the option,
+    statistic and visual structs)."""
+    if a is None or a.opt != b.opt or a.stat != b.stat or a.vis != b.vis:
+        return False
+    return all(
+        getattr(a, n).tobytes() == getattr(b, n).tobytes() for n in _array_fields(a)
+    )
+
+
+def _map(pool: ThreadPoolExecutor | None, fn: Callable, items: list) -> list:
+    return list(pool.map(fn, items) if pool is not None else map(fn, items))
 
 
 def differing_fields(

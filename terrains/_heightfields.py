@@ -32,6 +32,7 @@ class Rough(Terrain):
 
     kind: ClassVar[str] = "rough"
     seeded: ClassVar[bool] = True
+    seed_sets_heights: ClassVar[bool] = True
     amplitude: float = field(
         0.002, Limit(float, 0.0, None, unit="m", help="RMS height, <= height_range / 6")
     )

@@ -311,7 +311,62 @@ def test_batch_builds_each_distinct_ground_once():
     assert len(built) == 1  # a flat ground's seed changes nothing
     built.clear()
     T.make_batch(build, [rough, rough, T.replace(rough, seed=2)], nthread=1)
-    assert len(built) == 2  # a rough one's does
+    # a rough one's does: and this scene's statistic (no <statistic>) follows
+    # the ground, so the second seed is no reseeded copy of the first
+    assert built == [rough, T.replace(rough, seed=2)]
+
+
+def test_a_batch_on_rough_seeds_builds_two_models_per_ground():
+    from khr3hv import scene
+
+    built = []
+
+    def build(t):
+        built.append(t)
+        return scene.build_model(terrain=t)
+
+    t0 = T.preset("non-smooth-hard")
+    other = T.replace(t0, amplitude=0.001)
+    configs = [t0, t0, *(T.replace(t0, seed=s) for s in (2, 3)), other]
+    configs.append(T.replace(other, seed=4))
+    batch = T.make_batch(build, configs, nthread=2)
+    # the first of each ground and the one that checks its reseeded copy
+    # (built on two threads: in any order); seed 3 is that copy
+    assert sorted(map(repr, built)) == sorted(
+        map(repr, [t0, other, configs[2], configs[5]])
+    )
+    for i, t in enumerate(configs):
+        _same_model(batch.get_model(i), scene.build_model(terrain=t))
+
+
+def _same_model(a, b):
+    for n in _array_names(a):
+        assert getattr(a, n).tobytes() == getattr(b, n).tobytes(), n
+    assert a.opt == b.opt and a.stat == b.stat and a.vis == b.vis
+
+
+def _array_names(model):
+    return [n for n in dir(model) if isinstance(getattr(model, n, None), np.ndarray)]
+
+
+@pytest.mark.parametrize("name", ["non-smooth-hard", "non-smooth-soft", "rough-large"])
+def test_a_reseeded_model_is_the_model_built_on_that_seed(name):
+    from khr3hv.terrains._base import reseed_model
+
+    from khr3hv import scene
+
+    t0 = T.preset(name)
+    m0 = scene.build_model(terrain=t0)
+    kept = m0.hfield_data.copy()
+    for seed in (1, 7):
+        t = T.replace(t0, seed=seed)
+        m = reseed_model(m0, t)
+        _same_model(m, scene.build_model(terrain=t))
+    np.testing.assert_array_equal(m0.hfield_data, kept)  # a copy: the source kept
+    # a ground of another kind, or a model without this package's height
+    # field: nothing to reseed
+    assert reseed_model(m0, T.preset("smooth-hard")) is None
+    assert reseed_model(scene.build_model(terrain="smooth-hard"), t0) is None
 
 
 @pytest.mark.parametrize(
