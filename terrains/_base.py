@@ -37,8 +37,8 @@ HFIELD_SOLREF = (0.01, 1.0)
 # Contact dimension on height fields: 3 (sliding friction only). The sole
 # points' spread gives the foot its torsional and rolling resistance; per
 # point they doubled the constraint rows (docs/performance.md). A sole on
-# one or two bumps then pivots freely: 4 (torsional) halves the walk's
-# heading drift at 2 % of the time (docs/experiments/balance.md)
+# one or two bumps then pivots freely: 4 (torsional) takes a third to a
+# half off the walk's heading drift (docs/experiments/balance.md)
 HFIELD_CONDIM = 3
 # Which robot geoms meet which ground (contype bits of the robot's geoms):
 # 1 every robot geom, 2 the soles' sphere points, 4 the foot pads.
