@@ -67,10 +67,14 @@ class Background:
         if rerun and plots:
             ready = multiprocessing.get_context("fork").Pipe(duplex=False)
         try:
-            if rerun:
-                self._workers["recording"] = _Worker(figures=False, ready=ready)
-            if plots:
-                self._workers["figures"] = _Worker(figures=True, ready=ready)
+            for name, wanted in (("recording", rerun), ("figures", plots)):
+                if wanted:
+                    # a child closes the parent's ends it inherited: the
+                    # parent's exit then ends its reads
+                    ends = [w._conn for w in self._workers.values()]
+                    self._workers[name] = _Worker(
+                        figures=name == "figures", ready=ready, inherited=ends
+                    )
         except BaseException:  # no half-started set: the caller writes them
             self.close()
             raise
@@ -131,12 +135,12 @@ class _Worker:
     """One forked child and the thread that sends it messages in order: the
     caller never waits for the pipe."""
 
-    def __init__(self, *, figures: bool, ready=None):
+    def __init__(self, *, figures: bool, ready=None, inherited=()):
         ctx = multiprocessing.get_context("fork")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, figures, ready),
+            args=(child, figures, ready, [self._conn, *inherited]),
             name="khr3hv-outputs",
             daemon=True,
         )
@@ -216,15 +220,19 @@ class _NoPandas:
         return None
 
 
-def _serve(conn, figures: bool, ready) -> None:
+def _serve(conn, figures: bool, ready, parent_ends) -> None:
     """A child's loop. `ready`, a pipe (reader, writer) or None: the
     recording child closes the writer once its log is open (or cannot be);
     the figures child waits for the reader's end of file before its import,
-    or for a message from the parent (finish(), or the parent gone)."""
+    or for a message from the parent (finish(), or the parent gone).
+    `parent_ends`: the parent's ends of the children's pipes, inherited
+    with the fork and closed here, so that a read sees the parent go."""
     # the parent handles Ctrl-C and ends this process; failures are sent to
     # it, not printed here
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for end in parent_ends:
+        end.close()
     reader = writer = None
     if ready is not None:  # each child keeps the end it uses
         reader, writer = ready
@@ -234,9 +242,9 @@ def _serve(conn, figures: bool, ready) -> None:
     error: BaseException | None = None
     rec = log = prepared = None
     try:  # the imports, while the parent builds the model
-        from khr3hv.recording.log import RerunLog, open_stream
-
-        if figures:
+        if not figures:
+            from khr3hv.recording.log import RerunLog, open_stream
+        else:
             if reader is not None:
                 multiprocessing.connection.wait([conn, reader])
                 reader.close()

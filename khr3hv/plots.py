@@ -64,7 +64,7 @@ def plot_run(
     """Writes feet.png (per foot f_press, V_out, ADC reading with V_REF,
     sensor z) and legs_x.png (left/right foot x, the paper's Fig. 5), or
     those of FILES named in `only`; on prepare()'s figures where given
-    (each used once)."""
+    (each taken out of `prepared` as it is drawn; the others are left)."""
     out_dir = Path(out_dir)
     prepared = prepared or {}
     paths = []
@@ -123,6 +123,7 @@ def _legs_layout() -> tuple:
 
 
 def _legs(fig, ax, a: dict[str, np.ndarray], path: Path, *, v_ref: float, title: str):
+    del v_ref  # _feet's signature: no reference line here
     t = a["time"]
     for j, s in enumerate(SIDES):
         ax.plot(t, a["foot_x"][:, j], label=f"{s} leg")

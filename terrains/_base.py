@@ -308,7 +308,9 @@ def _hfield_size(t: Terrain, span: float) -> list[float]:
     return [t.extent[0] / 2, t.extent[1] / 2, span, PLATE_THICKNESS]
 
 
-def reseed_model(model: mujoco.MjModel, t: Terrain) -> mujoco.MjModel | None:
+def reseed_model(
+    model: mujoco.MjModel, t: Terrain, heights: np.ndarray | None = None
+) -> mujoco.MjModel | None:
     """A copy of `model` with the height field of `t`, where `model` was built
     on a ground that differs from `t` only in its seed and `t`'s seed sets
     only its heights (`seed_sets_heights`): the model that building on `t`
@@ -318,20 +320,23 @@ def reseed_model(model: mujoco.MjModel, t: Terrain) -> mujoco.MjModel | None:
     kept: in a scene that does not set its centre and extent (the
     package's scene.xml does) the compiler takes them from the geometry,
     the ground's included, and the copy differs there (make_batch checks).
+    `heights`: t.heights()'s array where it is at hand.
 
     The compiler derives nothing else from the heights than the field's
     span: the data, the field's size, its geom's position, and the geom's
     size, box, bounding radius and its body's bounding volume, which are
     taken from a compile of the field alone (four vertices)."""
-    hf = t.heights()
+    if heights is None:
+        hf = t.heights()
+        heights = None if hf is None else hf[0]
     h = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, HFIELD)
     g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, HFIELD)
-    if hf is None or h < 0 or g < 0:
+    if heights is None or h < 0 or g < 0:
         return None
     b = model.geom_bodyid[g]
     if model.body_geomnum[b] != 1 or model.body_bvhnum[b] != 1:
         return None
-    data, lo, span = _hfield_data(hf[0])
+    data, lo, span = _hfield_data(heights)
     adr, n = model.hfield_adr[h], model.hfield_nrow[h] * model.hfield_ncol[h]
     if data.size != n:
         return None

@@ -30,12 +30,14 @@ def make_batch(
     needs the same sizes (same kind and grid; all rigid or all compliant).
 
     Grounds that differ only in the seed of a kind whose seed sets only its
-    heights (`rough`) are built twice: the first, and the second, which must
-    be the first's model with its height field (reseed_model) to the byte;
-    the other seeds' models are then made that way, without compiling. A
-    builder that uses the seed otherwise, or a scene whose statistic
-    (centre, extent) follows the ground, fails that check and every ground
-    is built.
+    heights (`rough`) are built twice: the first, and one whose lowest and
+    highest heights both differ from the first's where there is one, which
+    must be the first's model with its height field (reseed_model) to the
+    byte; the other seeds' models are then made that way, without
+    compiling (without such a check, only those whose lowest and highest
+    heights are the first's). A builder that uses the seed otherwise, or a
+    scene whose statistic (centre, extent) follows the ground, fails that
+    check and every ground is built.
     """
     terrains = [get(c) for c in configs]
     if not terrains:
@@ -57,20 +59,32 @@ def make_batch(
     pool = ThreadPoolExecutor(workers) if workers > 1 else None
     try:
         rest = [k for k in first if lead[k] != k]
+        both = sorted({*rest, *(lead[k] for k in rest)}, key=list(first).index)
+        hs = _map(pool, lambda k: first[k].heights()[0], both)
+        heights = dict(zip(both, hs, strict=True))
+        ends = {k: (float(h.min()), float(h.max())) for k, h in heights.items()}
+
+        def apart(k: str) -> bool:  # lowest and highest heights both differ
+            a, b = ends[k], ends[lead[k]]
+            return a[0] != b[0] and a[1] != b[1]
+
         check: dict[str, str] = {}  # a lead -> the other ground built to check
         for k in rest:
-            check.setdefault(lead[k], k)
+            if lead[k] not in check or (apart(k) and not apart(check[lead[k]])):
+                check[lead[k]] = k
         # MuJoCo's compiler releases the GIL: the builds run side by side
         todo = [k for k in first if lead[k] == k] + list(check.values())
         made = _map(pool, build_model, [first[k] for k in todo])
         built = dict(zip(todo, made, strict=True))
         ok = {
-            k: _same(reseed_model(built[k], first[c]), built[c])
+            k: _same(reseed_model(built[k], first[c], heights[c]), built[c])
             for k, c in check.items()
         }
 
         def reseeded(k: str) -> mujoco.MjModel:
-            m = reseed_model(built[lead[k]], first[k]) if ok[lead[k]] else None
+            m = None
+            if ok[lead[k]] and (apart(check[lead[k]]) or ends[k] == ends[lead[k]]):
+                m = reseed_model(built[lead[k]], first[k], heights.pop(k))
             return m if m is not None else build_model(first[k])
 
         todo = [k for k in rest if k not in built]

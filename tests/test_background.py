@@ -4,12 +4,16 @@ files as written in process, and a child's failure reported to the caller."""
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
 
 from khr3hv import background, recording
 
+# [s] a bound on a hang only: far beyond what the children take on any
+# machine (seconds), so that a regression fails instead of hanging the suite
+HANG = 300.0
 RUN = ["run", "--duration", "1", "--terrain", "non-smooth-hard", "--balance", "imu"]
 
 
@@ -124,13 +128,47 @@ def test_a_child_that_dies_is_one_error(tmp_path):
 
 def test_the_figures_child_does_not_wait_for_a_log_never_opened(tmp_path):
     # with both children the figures child imports matplotlib once the log
-    # is open; finish() without open() must not leave it waiting
+    # is open; a finish sent to it alone, while the recording child lives
+    # on without a log, must wake it
     bg = background.Background(rerun=True, plots=True)
     try:
-        paths, warnings = bg.finish(_arrays(), tmp_path, plot_kw={"v_ref": 0.7})
+        w = bg._workers["figures"]
+        job = (_arrays(), tmp_path, {"v_ref": 0.7}, ("feet.png", "legs_x.png"))
+        w.put(("finish", job, background.NO_TIMEOUT))
+        assert w._conn.poll(HANG), "the figures child waits for the log"
+        paths, warnings = w.result()
+        assert bg._workers["recording"]._proc.is_alive()
     finally:
         bg.close()
     assert [p.name for p in paths] == ["feet.png", "legs_x.png"] and warnings == []
+
+
+def test_the_children_end_when_their_parent_is_killed():
+    # a parent gone without finish() or close() (SIGKILL; os._exit skips the
+    # exit handlers that would stop them): their reads see it and they end
+    code = (
+        "import os; from khr3hv import background; "
+        "bg = background.Background(rerun=True, plots=True); "
+        "print(*(w._proc.pid for w in bg._workers.values()), flush=True); "
+        "os._exit(0)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    pids = [int(p) for p in r.stdout.split()]
+    assert len(pids) == 2, r.stderr
+    for _ in range(int(HANG / 0.1)):  # a bound on a hang, not on speed
+        if not any(_running(p) for p in pids):
+            break
+        time.sleep(0.1)
+    assert not any(_running(p) for p in pids)
+
+
+def _running(pid: int) -> bool:
+    """Whether process pid runs (not gone, not a zombie left unreaped)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
 
 
 def test_without_pandas_rerun_still_builds_the_viewer_layout():

@@ -316,6 +316,26 @@ def test_batch_builds_each_distinct_ground_once():
     assert built == [rough, T.replace(rough, seed=2)]
 
 
+def test_a_check_on_clipped_heights_reseeds_only_their_like():
+    # at amplitude = height_range / 6 most seeds clip at both ends: seeds 2
+    # and 3 share their lowest and highest heights, seed 4 its highest only.
+    # This scene's statistic follows the ground, so seed 3 passes the check
+    # as a copy and says nothing of seed 4, which is built
+    built = []
+
+    def build(t):
+        built.append(t.seed)
+        return block_scene(t, xy=(0.2, 0.045))
+
+    configs = [T.Rough(amplitude=0.02 / 6, seed=s) for s in (2, 3, 4)]
+    ends = [(h.min(), h.max()) for h in (t.heights()[0] for t in configs)]
+    assert ends[0] == ends[1] and ends[2][0] != ends[0][0] == -0.01
+    batch = T.make_batch(build, configs, nthread=1)
+    assert built == [2, 3, 4]
+    for i, t in enumerate(configs):
+        _same_model(batch.get_model(i), block_scene(t, xy=(0.2, 0.045)))
+
+
 def test_a_batch_on_rough_seeds_builds_two_models_per_ground():
     from khr3hv import scene
 
@@ -358,7 +378,7 @@ def test_a_reseeded_model_is_the_model_built_on_that_seed(name):
     t0 = T.preset(name)
     m0 = scene.build_model(terrain=t0)
     kept = m0.hfield_data.copy()
-    for seed in (1, 7):
+    for seed in (2, 7):  # the presets' own seed is 1
         t = T.replace(t0, seed=seed)
         m = reseed_model(m0, t)
         _same_model(m, scene.build_model(terrain=t))
