@@ -143,18 +143,21 @@ def test_the_figures_child_does_not_wait_for_a_log_never_opened(tmp_path):
     assert [p.name for p in paths] == ["feet.png", "legs_x.png"] and warnings == []
 
 
-def test_the_children_end_when_their_parent_is_killed():
+def test_the_children_end_when_their_parent_is_killed(tmp_path):
     # a parent gone without finish() or close() (SIGKILL; os._exit skips the
-    # exit handlers that would stop them): their reads see it and they end
+    # exit handlers that would stop them): their reads see it and they end.
+    # Files, not pipes, for the output: the children inherit them
     code = (
         "import os; from khr3hv import background; "
         "bg = background.Background(rerun=True, plots=True); "
         "print(*(w._proc.pid for w in bg._workers.values()), flush=True); "
         "os._exit(0)"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    pids = [int(p) for p in r.stdout.split()]
-    assert len(pids) == 2, r.stderr
+    out, err = tmp_path / "out", tmp_path / "err"
+    with open(out, "w") as o, open(err, "w") as e:
+        r = subprocess.run([sys.executable, "-c", code], stdout=o, stderr=e)
+    pids = [int(p) for p in out.read_text().split()]
+    assert r.returncode == 0 and len(pids) == 2, err.read_text()
     for _ in range(int(HANG / 0.1)):  # a bound on a hang, not on speed
         if not any(_running(p) for p in pids):
             break
