@@ -49,7 +49,7 @@ def prepare(only: tuple[str, ...] = FILES) -> dict[str, tuple]:
     """The figures of FILES named in `only` laid out with no data: their
     axes, labels and tick artists (what the drawing otherwise makes first),
     for plot_run(prepared=...). The drawn files are the same."""
-    return {name: _LAYOUTS[name]() for name in only}
+    return {name: _FIGURES[name][0]() for name in only}
 
 
 def plot_run(
@@ -68,10 +68,9 @@ def plot_run(
     out_dir = Path(out_dir)
     prepared = prepared or {}
     paths = []
-    for name in FILES:
+    for name, (layout, draw) in _FIGURES.items():
         if name in only:
-            fig_ax = prepared.pop(name, None) or _LAYOUTS[name]()
-            draw = _feet if name == FILES[0] else _legs
+            fig_ax = prepared.pop(name, None) or layout()
             paths.append(draw(*fig_ax, a, out_dir / name, v_ref=v_ref, title=title))
     return paths
 
@@ -140,4 +139,5 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-_LAYOUTS = {FILES[0]: _feet_layout, FILES[1]: _legs_layout}
+# each file's layout (prepare) and drawing (plot_run), in FILES' order
+_FIGURES = {FILES[0]: (_feet_layout, _feet), FILES[1]: (_legs_layout, _legs)}
