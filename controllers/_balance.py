@@ -102,9 +102,12 @@ class BalanceFields:
     # previous touchdown's; the roughness estimate is the largest such
     # change, decaying by roughness_decay a step. Each swing takes
     # calm_step_length [m] at calm_roughness [m] or less, rough_step_length
-    # at rough_roughness or more, linear between. Measured (seeds 0..3, 20
-    # s): the change has a median absolute deviation of 0.03-0.05 mm on the
-    # smooth presets and 2.2-3.4 mm on the non-smooth ones; with the layer,
+    # at rough_roughness or more, linear between. Measured (seeds 0..9, 20
+    # s, scripts/experiments/touch_heights.py): the change has a median
+    # absolute deviation of 0.02 mm on smooth-hard, 1.1 mm on smooth-soft
+    # (the touch is known to one tick's travel, 1-1.7 mm) and 3.4-4.0 mm
+    # on the non-smooth presets; its largest is 3.2-3.5 mm on the smooth
+    # ones and 22-26 mm on the non-smooth ones; with the layer,
     # 55 mm steps walk smooth ground at 0.054-0.056 m/s and 30 mm steps
     # fell in 0/20 on non-smooth-hard where 40 mm fell in 1/20.
     calm_step_length: float = field(

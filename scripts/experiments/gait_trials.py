@@ -42,7 +42,10 @@ def main() -> None:
             f"slow {int(((v < 0.02) & ~m['fell']).sum())} "
             f"steps {m['steps'].tolist()} v_min {v.min():.4f} v_mean {v.mean():.4f} "
             f"step_s {np.nanmean(m['mean_step_s']):.3f} "
-            f"fall_s {np.round(m['fall_time_s'], 1).tolist()} {time.time() - t0:.0f}s",
+            f"fall_s {np.round(m['fall_time_s'], 1).tolist()} "
+            f"slow seeds {[seeds[i] for i in np.flatnonzero((v < 0.02) & ~m['fell'])]} "
+            f"fell seeds {[seeds[i] for i in np.flatnonzero(m['fell'])]} "
+            f"{time.time() - t0:.0f}s",
             flush=True,
         )
 
