@@ -362,12 +362,22 @@ def execute(
             else:
                 rec = open_stream(**stream)
                 log = RerunLog(rec, **log_kw)
-        R = ticks.Recorder(
-            pads=sc.config.pads, adc_lsb=sc.config.adc.lsb, log=log, progress=progress
-        )
+        # the ticks are buffered for the recording and the figures only: a
+        # run without either keeps none (a tenth of its Python per tick)
+        R = on_tick = None
+        if rerun or plots:
+            R = on_tick = ticks.Recorder(
+                pads=sc.config.pads,
+                adc_lsb=sc.config.adc.lsb,
+                log=log,
+                progress=progress,
+            )
+        elif progress is not None:
+            on_tick = _Progress(progress)
         t0 = time.perf_counter()
-        result = episode.run(sc.config, seeds=[sc.seed], on_tick=R)
-        R.finish()
+        result = episode.run(sc.config, seeds=[sc.seed], on_tick=on_tick)
+        if R is not None:
+            R.finish()
         wall = time.perf_counter() - t0
         if progress is not None:
             progress.finish()
@@ -448,6 +458,16 @@ def execute(
 
 
 OWNER_FILE = ".owner"
+
+
+class _Progress:
+    """on_tick hook of a run that buffers nothing: the progress line only."""
+
+    def __init__(self, progress):
+        self.progress = progress
+
+    def __call__(self, tick) -> None:
+        self.progress(tick.t)
 
 
 def _own(tmp: Path) -> int:

@@ -214,6 +214,30 @@ def test_crash_leaves_nothing(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_run_without_outputs_reports_the_same_episode(tmp_path, monkeypatch, capsys):
+    # it buffers no ticks (only the figures and the recording use them)
+    from khr3hv import ticks
+
+    argv = ["run", "--terrain", "non-smooth-soft", "--balance", "imu", "--seed", "3"]
+    argv += ["--duration", "1", "--no-rerun", "--out"]
+    assert main([*argv, str(tmp_path / "plots"), "--quiet"]) == 0
+    made = []
+    monkeypatch.setattr(ticks.Recorder, "__init__", lambda *a, **k: made.append(a))
+    # the progress lines still come without the buffers
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "bare"), "--no-plots"]) == 0
+    assert made == []
+    assert "100%  t =   1.00 / 1 s" in capsys.readouterr().err
+    a, b = (
+        json.loads((tmp_path / d / "summary.json").read_text())
+        for d in ("plots", "bare")
+    )
+    assert sorted(a.pop("files")) == ["feet.png", "legs_x.png", "summary.json"]
+    assert b.pop("files") == ["summary.json"]
+    del a["wall_time_s"], b["wall_time_s"]
+    assert a == b
+
+
 def test_v_ref_option(tmp_path, capsys):
     argv = ["run", "--no-rerun", "--no-plots", "--quiet", "--duration", "0.1"]
     out = tmp_path / "v-ref"
