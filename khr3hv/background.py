@@ -22,6 +22,7 @@ caller writes the outputs itself (`scenario.execute` does).
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import multiprocessing.connection
 import pickle
@@ -241,6 +242,10 @@ def _serve(conn, figures: bool, ready, parent_ends) -> None:
         sys.meta_path.insert(0, _NoPandas())
     error: BaseException | None = None
     rec = log = prepared = None
+    # no cyclic collection during the imports (a fifth to a quarter of
+    # their CPU: each pass walks the parent's objects too); then what is
+    # there stays out of later passes
+    gc.disable()
     try:  # the imports, while the parent builds the model
         if not figures:
             from khr3hv.recording.log import RerunLog, open_stream
@@ -253,6 +258,9 @@ def _serve(conn, figures: bool, ready, parent_ends) -> None:
             prepared = plots.prepare()
     except BaseException as e:
         error = e
+    finally:
+        gc.freeze()
+        gc.enable()
     if error is not None and writer is not None and not figures:
         writer.close()  # no log will be opened
     while True:
