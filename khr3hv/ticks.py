@@ -57,7 +57,10 @@ class Recorder:
         self.torso = model.body(robot.TORSO_BODY).id
         self.feet = [model.body(robot.FOOT_BODIES[s]).id for s in SIDES]
         self.soles = [model.site(robot.SOLE_CENTER_SITES[s]).id for s in SIDES]
-        self.zadr = [[a + _Z for a in side] for side in sensor_slices(model, self.pads)]
+        # (2, pads per foot): each foot's pads' z, averaged in one call
+        self.zadr = np.array(
+            [[a + _Z for a in side] for side in sensor_slices(model, self.pads)]
+        )
         if self.log is not None:
             # the simulation's own model (its height field, its fields)
             self.log.static(batch.get_model(self.sim))
@@ -71,7 +74,7 @@ class Recorder:
         row = {
             "time": tick.t,
             "f_press": tick.f_press[i].copy(),
-            "z": np.array([self.sdata[i, a].mean() for a in self.zadr]),
+            "z": self.sdata[i][self.zadr].mean(axis=1),
             "V_out": tick.v_out[i].copy(),
             "adc_counts": tick.adc_counts[i].copy(),
             "xpos": xpos.copy(),
