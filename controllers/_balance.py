@@ -107,9 +107,11 @@ class BalanceFields:
     # absolute deviation of 0.02 mm on smooth-hard, 1.1 mm on smooth-soft
     # (the touch is known to one tick's travel, 1-1.7 mm) and 3.4-4.0 mm
     # on the non-smooth presets; its largest is 3.2-3.5 mm on the smooth
-    # ones and 22-26 mm on the non-smooth ones; with the layer,
-    # 55 mm steps walk smooth ground at 0.054-0.056 m/s and 30 mm steps
-    # fell in 0/20 on non-smooth-hard where 40 mm fell in 1/20.
+    # ones and 22-26 mm on the non-smooth ones. With the layer a fixed
+    # 55 mm step walks smooth ground at 0.054-0.056 m/s (seeds 0..4; the
+    # adapted step 0.047-0.055 over seeds 0..39, its first steps careful
+    # and a few smooth-soft ones read as rough) and 30 mm steps fell in
+    # 0/20 on non-smooth-hard where 40 mm fell in 1/20.
     calm_step_length: float = field(
         0.055, _gain(0.06, "m", "step at calm_roughness or less")
     )

@@ -223,19 +223,25 @@ def test_a_run_without_outputs_reports_the_same_episode(tmp_path, monkeypatch, c
     assert main([*argv, str(tmp_path / "plots"), "--quiet"]) == 0
     made = []
     monkeypatch.setattr(ticks.Recorder, "__init__", lambda *a, **k: made.append(a))
+    # quiet as well: no hook at all
+    assert main([*argv, str(tmp_path / "quiet"), "--no-plots", "--quiet"]) == 0
     # the progress lines still come without the buffers
     capsys.readouterr()
     assert main([*argv, str(tmp_path / "bare"), "--no-plots"]) == 0
     assert made == []
-    assert "100%  t =   1.00 / 1 s" in capsys.readouterr().err
-    a, b = (
+    err = capsys.readouterr().err
+    # lines at a quarter of the simulated time each (the last one comes anyway)
+    for line in (" 25%  t =   0.25 / 1 s", " 50%  t =   0.50 / 1 s"):
+        assert line in err, err
+    a, b, c = (
         json.loads((tmp_path / d / "summary.json").read_text())
-        for d in ("plots", "bare")
+        for d in ("plots", "bare", "quiet")
     )
     assert sorted(a.pop("files")) == ["feet.png", "legs_x.png", "summary.json"]
-    assert b.pop("files") == ["summary.json"]
-    del a["wall_time_s"], b["wall_time_s"]
-    assert a == b
+    assert b.pop("files") == c.pop("files") == ["summary.json"]
+    for s in (a, b, c):
+        del s["wall_time_s"]
+    assert a == b == c
 
 
 def test_v_ref_option(tmp_path, capsys):
