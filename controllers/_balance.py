@@ -133,6 +133,20 @@ class BalanceFields:
     unload_speed: float = field(
         0.01, _positive(0.1, "m/s", "swing leg shortening after the wait, gate shut")
     )
+    # [rad] and [m] (a sensed gait only) while the gait waits for its gate
+    # and the body is rolled more than push_roll towards the swing foot,
+    # the swing leg lengthens at unload_speed, up to push_length, until the
+    # wait ends: the unloading shortens a leg that may still be loaded,
+    # and where a bump props that foot the body rolls onto it (measured:
+    # 9.5 deg and both feet under V_REF for 11 s, non-smooth-soft seed 7);
+    # the push rolls it back over the stance foot. 0.03 rad moved the slow
+    # episode to another seed (docs/experiments/balance.md)
+    push_roll: float = field(
+        0.05, _positive(0.5, "rad", "roll towards the swing foot that starts the push")
+    )
+    push_length: float = field(
+        0.01, _gain(0.03, "m", "most swing leg lengthening while waiting")
+    )
 
     def __post_init__(self) -> None:
         self.check_balance()

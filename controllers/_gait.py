@@ -27,6 +27,8 @@ from ._balance import Balance, BalanceFields
 from ._kinematics import (
     ANKLE_ROLL_MAX,
     CROUCH,
+    HL,
+    HR,
     LEAN,
     LEAN_MAX,
     NPARAM,
@@ -255,6 +257,8 @@ class Sequencer(abc.ABC):
         self.scuffs = np.zeros(n, dtype=np.int64)  # re-lifts of a scuffed swing
         self.base_sum = np.zeros(n)  # swing foot's samples during SWING
         self.base_n = np.zeros(n)
+        self.push = np.zeros(n)  # [m] swing leg lengthened while waiting
+        self.t_prev: float | None = None
         if self.config.n_steps > 0:
             self.p1[:, CROUCH] = 1.0  # settle lowers the hip
         self.params = np.zeros((n, NPARAM))
@@ -275,6 +279,8 @@ class Sequencer(abc.ABC):
         }
         if self.balance is not None:
             out.update(self.balance.state())
+            if self.sensed:
+                out["push"] = self.push.copy()
         return out
 
     @abc.abstractmethod
@@ -326,6 +332,8 @@ class Sequencer(abc.ABC):
             raise ValueError(f"v_adc has shape {v.shape}; expected ({self.nsim}, 2)")
         if self.balance is not None and imu is None:
             raise ValueError('balance = "imu" needs the IMU samples: step(v, t, imu)')
+        if self.sensed and self.balance is not None:
+            self._push(t)
         if not self._started:
             self.t0[:] = t
             self.c0[:] = t
@@ -364,12 +372,30 @@ class Sequencer(abc.ABC):
         # cosine blends; the probe lowers at constant speed
         s = np.where(self.clin, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
         self.params = self.p0 + (self.p1 - self.p0) * s
-        self.ctrl = self._targets(self.params)
+        params = self.params
+        if self.push.any():  # the pushing swing legs, longer
+            params = params.copy()
+            rows = np.arange(self.nsim)
+            params[rows, np.where(self.stance == LEFT, HR, HL)] -= self.push
+        self.ctrl = self._targets(params)
         if self.balance is not None:
             self.ctrl = self.balance.correct(
                 self.ctrl, imu, t, self.params[:, LEAN], IS_WAITING[self.phase]
             )
         return self.ctrl.copy()
+
+    def _push(self, t: float) -> None:
+        """The swing leg's push while the gait waits (push_roll): from the
+        last tick's phase, posture and tilt; over at the wait's end."""
+        dt = 0.0 if self.t_prev is None else t - self.t_prev
+        self.t_prev = t
+        c = self.config
+        waiting = IS_WAITING[self.phase]
+        roll = self.balance.filter.tilt[:, 0] + self.params[:, LEAN]
+        towards = np.where(self.stance == LEFT, roll, -roll)  # the swing foot's side
+        grow = waiting & (towards > c.push_roll)
+        longer = np.minimum(self.push + grow * (c.unload_speed * dt), c.push_length)
+        self.push = np.where(waiting, longer, 0.0)
 
     def _advance(
         self, done: np.ndarray, t: float, touch: np.ndarray, unload: np.ndarray

@@ -453,6 +453,56 @@ def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
         controllers.make("table2", 1, {"balance": "imu", "unload_speed": 0.0})
 
 
+def test_with_the_balance_layer_a_body_rolled_onto_the_swing_foot_is_pushed_back():
+    """balance = "imu": while the gate is shut and the tilt reads the body
+    rolled more than push_roll towards the swing foot, the swing leg
+    lengthens at unload_speed up to push_length (that raises its hip: the
+    body rolls back over the stance foot); rolled the other way, nothing;
+    the lift ends it."""
+    c = controllers.make("table2", 2, {"balance": "imu"})
+    cfg = c.config
+    level = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 9.81], (2, 1))
+    t = 0.0
+    while not (c.phase == g.WAIT).all():
+        c.step(np.full((2, 2), LOW), t, level)
+        t += DT
+    assert (c.stance == g.LEFT).all() and not c.push.any()
+    # positive roll: the right side down, towards the right (swing) foot
+    roll = np.array([0.1, -0.1])
+    imu = level.copy()
+    imu[:, 4], imu[:, 5] = 9.81 * np.sin(roll), 9.81 * np.cos(roll)
+    pushes, tilts = [], []
+    for _ in range(round(3.0 / DT)):
+        c.step(np.full((2, 2), LOW), t, imu)
+        pushes.append(c.push.copy())
+        tilts.append(c.balance.filter.tilt[:, 0].copy())
+        t += DT
+    pushes, tilts = np.array(pushes), np.array(tilts)
+    assert (pushes[:, 1] == 0).all()
+    # it grows from the tick after the tilt passed push_roll, at unload_speed
+    k = int(np.argmax(tilts[:, 0] > cfg.push_roll))
+    assert 0 < k and pushes[k, 0] == 0 and pushes[k + 1, 0] > 0
+    assert pushes[k + 21, 0] - pushes[k + 1, 0] == pytest.approx(
+        20 * DT * cfg.unload_speed
+    )
+    assert pushes[-1, 0] == pytest.approx(cfg.push_length)
+    assert c.state()["push"].tolist() == pushes[-1].tolist()
+    # the right (swing) leg straighter than in the sim rolled the other way;
+    # the stance leg the same
+    knee = [robot.ACTUATOR_NAMES.index(f"{s}_knee") for s in ("right", "left")]
+    assert c.ctrl[0, knee[0]] < c.ctrl[1, knee[0]] - 0.05
+    assert c.ctrl[0, knee[1]] == c.ctrl[1, knee[1]]
+    # the gate opens for sim 0: the lift ends the push (its targets are the gait's)
+    v = np.full((2, 2), LOW)
+    v[0, g.LEFT] = HIGH
+    for _ in range(cfg.gate_samples + 2):
+        c.step(v, t, imu)
+        t += DT
+    assert c.phase[0] == g.LIFT and c.push[0] == 0
+    with pytest.raises(ValueError, match=r"push_length = 0.05 .* in \[0, 0.03\] m"):
+        controllers.make("table2", 1, {"balance": "imu", "push_length": 0.05})
+
+
 def test_lean_meets_the_com_target():
     """The upper-body lean is solved from the model's centre of mass: with
     the other foot up, the CoM is com_target outboard of the stance ankle
