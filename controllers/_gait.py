@@ -217,7 +217,9 @@ class Sequencer(abc.ABC):
     gate is still shut after WAIT's unloading, shortens the swing leg on at
     unload_speed to the lift's top (UNLOAD), the gate still deciding the lift;
     a swing foot scuffed early in its swing, the body upright, is lifted
-    again (SCUFF_FRACTION, SCUFF_TILT, MAX_SCUFFS).
+    again (SCUFF_FRACTION, SCUFF_TILT, MAX_SCUFFS), and while it waits a
+    body rolled over push_roll towards the swing foot is pushed back by
+    that leg (push_length at unload_speed, on the targets only).
     """
 
     sensed = False
@@ -386,7 +388,8 @@ class Sequencer(abc.ABC):
 
     def _push(self, t: float) -> None:
         """The swing leg's push while the gait waits (push_roll): from the
-        last tick's phase, posture and tilt; over at the wait's end."""
+        last tick's phase, posture and tilt, so it is still on for the tick
+        on which the lift begins, and zero from the next."""
         dt = 0.0 if self.t_prev is None else t - self.t_prev
         self.t_prev = t
         c = self.config

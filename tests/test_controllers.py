@@ -471,22 +471,26 @@ def test_with_the_balance_layer_a_body_rolled_onto_the_swing_foot_is_pushed_back
     roll = np.array([0.1, -0.1])
     imu = level.copy()
     imu[:, 4], imu[:, 5] = 9.81 * np.sin(roll), 9.81 * np.cos(roll)
-    pushes, tilts = [], []
-    for _ in range(round(3.0 / DT)):
+    pushes, tilts, times = [], [], []
+    for i in range(200):  # uneven ticks: the push grows with the time passed
         c.step(np.full((2, 2), LOW), t, imu)
         pushes.append(c.push.copy())
         tilts.append(c.balance.filter.tilt[:, 0].copy())
-        t += DT
-    pushes, tilts = np.array(pushes), np.array(tilts)
+        times.append(t)
+        t += DT * (1 + i % 2)
+    pushes, tilts, times = np.array(pushes), np.array(tilts), np.array(times)
     assert (pushes[:, 1] == 0).all()
     # it grows from the tick after the tilt passed push_roll, at unload_speed
     k = int(np.argmax(tilts[:, 0] > cfg.push_roll))
     assert 0 < k and pushes[k, 0] == 0 and pushes[k + 1, 0] > 0
     assert pushes[k + 21, 0] - pushes[k + 1, 0] == pytest.approx(
-        20 * DT * cfg.unload_speed
+        (times[k + 21] - times[k + 1]) * cfg.unload_speed
     )
     assert pushes[-1, 0] == pytest.approx(cfg.push_length)
     assert c.state()["push"].tolist() == pushes[-1].tolist()
+    # on the targets only: the posture (and the touchdown heights read from
+    # it) is the gait's own
+    np.testing.assert_array_equal(c.params[0], c.params[1])
     # the right (swing) leg straighter than in the sim rolled the other way;
     # the stance leg the same
     knee = [robot.ACTUATOR_NAMES.index(f"{s}_knee") for s in ("right", "left")]
@@ -499,6 +503,8 @@ def test_with_the_balance_layer_a_body_rolled_onto_the_swing_foot_is_pushed_back
         c.step(v, t, imu)
         t += DT
     assert c.phase[0] == g.LIFT and c.push[0] == 0
+    c.reset()
+    assert not c.push.any() and not c.state()["push"].any()
     with pytest.raises(ValueError, match=r"push_length = 0.05 .* in \[0, 0.03\] m"):
         controllers.make("table2", 1, {"balance": "imu", "push_length": 0.05})
 
