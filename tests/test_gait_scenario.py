@@ -46,7 +46,7 @@ def test_table2_with_the_imu_walks_every_ground(terrain):
     m = r.metrics
     assert not m["fell"].any() and not m["diverged"].any(), r.per_episode()
     speed = m["distance_m"] / DURATION
-    # no stall (below 0.02 m/s counts as one; 0.021-0.038 measured); smooth
+    # no stall (below 0.02 m/s counts as one; 0.0205-0.038 measured); smooth
     # ground at the pace of the layer's calm 55 mm steps (0.049-0.057 m/s
     # measured, 0.047-0.055 over seeds 0..39)
     floor = 0.045 if terrain.startswith("smooth") else 0.02
