@@ -260,7 +260,6 @@ class Sequencer(abc.ABC):
         self.base_sum = np.zeros(n)  # swing foot's samples during SWING
         self.base_n = np.zeros(n)
         self.push = np.zeros(n)  # [m] swing leg lengthened while waiting
-        self.t_prev: float | None = None
         if self.config.n_steps > 0:
             self.p1[:, CROUCH] = 1.0  # settle lowers the hip
         self.params = np.zeros((n, NPARAM))
@@ -375,7 +374,7 @@ class Sequencer(abc.ABC):
         s = np.where(self.clin, tau, 0.5 - 0.5 * np.cos(np.pi * tau))
         self.params = self.p0 + (self.p1 - self.p0) * s
         params = self.params
-        if self.push.any():  # the pushing swing legs, longer
+        if self.balance is not None and self.push.any():  # pushing legs, longer
             params = params.copy()
             rows = np.arange(self.nsim)
             params[rows, np.where(self.stance == LEFT, HR, HL)] -= self.push
@@ -390,11 +389,11 @@ class Sequencer(abc.ABC):
         """The swing leg's push while the gait waits (push_roll): from the
         last tick's phase, posture and tilt, so it is still on for the tick
         on which the lift begins, and zero from the next."""
-        dt = 0.0 if self.t_prev is None else t - self.t_prev
-        self.t_prev = t
+        f = self.balance.filter  # not updated yet this tick: its last is the gait's
+        dt = 0.0 if f.t_prev is None else t - f.t_prev
         c = self.config
         waiting = IS_WAITING[self.phase]
-        roll = self.balance.filter.tilt[:, 0] + self.params[:, LEAN]
+        roll = f.tilt[:, 0] + self.params[:, LEAN]
         towards = np.where(self.stance == LEFT, roll, -roll)  # the swing foot's side
         grow = waiting & (towards > c.push_roll)
         longer = np.minimum(self.push + grow * (c.unload_speed * dt), c.push_length)

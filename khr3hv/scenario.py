@@ -373,7 +373,10 @@ def execute(
                 progress=progress,
             )
         elif progress is not None:
-            on_tick = _Progress(progress)
+
+            def on_tick(tick) -> None:  # the progress line only
+                progress(tick.t)
+
         t0 = time.perf_counter()
         result = episode.run(sc.config, seeds=[sc.seed], on_tick=on_tick)
         if R is not None:
@@ -458,16 +461,6 @@ def execute(
 
 
 OWNER_FILE = ".owner"
-
-
-class _Progress:
-    """on_tick hook of a run that buffers nothing: the progress line only."""
-
-    def __init__(self, progress):
-        self.progress = progress
-
-    def __call__(self, tick) -> None:
-        self.progress(tick.t)
 
 
 def _own(tmp: Path) -> int:

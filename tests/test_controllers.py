@@ -164,9 +164,11 @@ def test_sensor_timing_changes_gait_timing():
     assert first_lift[1] - first_lift[0] == pytest.approx(0.3, abs=DT + 1e-9)
 
 
-def wait_all(c, t=0.0):
+def wait_all(c, t=0.0, imu=None):
+    """Step every simulation into WAIT (both feet reading LOW); imu: the
+    samples each tick when the balance layer asks for them."""
     while not (c.phase == g.WAIT).all():
-        c.step(np.full((c.nsim, 2), LOW), t)
+        c.step(np.full((c.nsim, 2), LOW), t, imu)
         t += DT
     return t
 
@@ -410,11 +412,7 @@ def test_with_the_balance_layer_a_shut_gate_unloads_on_up_to_the_lift_top():
     c = controllers.make("table2", 2, {"balance": "imu"})
     cfg = c.config
     imu = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 9.81], (2, 1))
-    t = 0.0
-    while not (c.phase == g.WAIT).all():
-        c.step(np.full((2, 2), LOW), t, imu)
-        t += DT
-    t_wait = t
+    t = t_wait = wait_all(c, imu=imu)
     top = cfg.unload + cfg.wait_unload + cfg.lift_height
     hs, phases = [], []
     for _ in range(round((cfg.wait_unload_time + 3.0) / DT)):
@@ -462,10 +460,7 @@ def test_with_the_balance_layer_a_body_rolled_onto_the_swing_foot_is_pushed_back
     c = controllers.make("table2", 2, {"balance": "imu"})
     cfg = c.config
     level = np.tile([0.0, 0.0, 0.0, 0.0, 0.0, 9.81], (2, 1))
-    t = 0.0
-    while not (c.phase == g.WAIT).all():
-        c.step(np.full((2, 2), LOW), t, level)
-        t += DT
+    t = wait_all(c, imu=level)
     assert (c.stance == g.LEFT).all() and not c.push.any()
     # positive roll: the right side down, towards the right (swing) foot
     roll = np.array([0.1, -0.1])

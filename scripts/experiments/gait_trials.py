@@ -19,6 +19,17 @@ from khr3hv import episode, terrains
 from khr3hv.mcu import ADCConfig
 
 
+def trial(terrain, controller: str, duration: float, over=None):
+    """The trials' episode: 5 mV ADC noise, the controller's fields `over`."""
+    return episode.EpisodeConfig(
+        terrain=terrain,
+        controller=controller,
+        duration=duration,
+        adc=ADCConfig(noise=0.005),
+        controller_config=over,
+    )
+
+
 def main() -> None:
     ctl, dur, presets, span = sys.argv[1:5]
     dur = float(dur)
@@ -28,14 +39,7 @@ def main() -> None:
     for name in presets.split(","):
         t0 = time.time()
         t = terrains.replace(terrains.get(name), **ground)
-        cfg = episode.EpisodeConfig(
-            terrain=t,
-            controller=ctl,
-            duration=dur,
-            adc=ADCConfig(noise=0.005),
-            controller_config=over,
-        )
-        m = episode.run(cfg, seeds=seeds, nthread=2).metrics
+        m = episode.run(trial(t, ctl, dur, over), seeds=seeds, nthread=2).metrics
         v = m["distance_m"] / dur
         print(
             f"{name:16s} {ctl} falls {int(m['fell'].sum())}/{len(seeds)} "

@@ -14,10 +14,10 @@ keeping every episode's metrics identical.
 import math
 
 import numpy as np
+from gait_trials import trial  # this folder's: the same episodes
 from khr3hv.controllers import TiltFilter
 
 from khr3hv import episode
-from khr3hv.mcu import ADCConfig
 
 N = 100_000
 
@@ -48,13 +48,7 @@ def functions() -> None:
 
 
 def walked(preset: str) -> np.ndarray:
-    cfg = episode.EpisodeConfig(
-        terrain=preset,
-        controller="table2",
-        duration=10.0,
-        adc=ADCConfig(noise=0.005),
-        controller_config={"balance": "imu"},
-    )
+    cfg = trial(preset, "table2", 10.0, {"balance": "imu"})
     return episode.run(cfg, seeds=range(5), nthread=2).metrics["distance_m"]
 
 

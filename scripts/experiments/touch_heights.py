@@ -11,10 +11,10 @@ percentile and the largest change [mm].
 import sys
 
 import numpy as np
+from gait_trials import trial  # this folder's: the same episodes
 from khr3hv.controllers import Balance
 
 from khr3hv import episode
-from khr3hv.mcu import ADCConfig
 
 
 def changes(preset: str, seeds: range) -> np.ndarray:
@@ -28,13 +28,7 @@ def changes(preset: str, seeds: range) -> np.ndarray:
 
     Balance.touchdown = spy
     try:
-        cfg = episode.EpisodeConfig(
-            terrain=preset,
-            controller="table2",
-            duration=20.0,
-            adc=ADCConfig(noise=0.005),
-            controller_config={"balance": "imu"},
-        )
+        cfg = trial(preset, "table2", 20.0, {"balance": "imu"})
         episode.run(cfg, seeds=seeds, nthread=2)
     finally:
         Balance.touchdown = touchdown
